@@ -12,21 +12,22 @@
 //! capacitance_scaling = "specific-heat"      # C(T) = C_ref · c(T)/c(T_ref); table below
 //! specific_heat_j_per_kg_k = { temperature_k = [...], value = [...] }
 //!
-//! [[nodes]]                                  # contact nodes (one per terminal) and internal nodes
-//! name = "passages_1_3"
-//! kind = "contact"                           # or "internal"
-//! terminal = "passages_1_3"
-//! capacitance_j_per_k = 812.0
+//! [[nodes]]                                  # contact nodes (tied to a fluid) and internal nodes;
+//! name = "passages_1_3.1"                    # a terminal's wall may be split over several
+//! kind = "contact"                           # contact nodes ("<terminal>.<k>"), "internal_<k>"
+//! terminal = "passages_1_3"                  # nodes touch no fluid; capacitance 0 = an
+//! capacitance_j_per_k = 812.0                # arithmetic node
 //!
 //! [[links]]                                  # direct conductances between nodes
 //! a = "passages_1_3"
 //! b = "internal_1"
 //! conductance_w_per_k = 3.1
 //!
-//! [[ties]]                                   # fluid-to-wall film of each terminal, used by the
-//! terminal = "passages_1_3"                  # reduction; the simulator takes it as is OR
-//! node = "passages_1_3"                      # replaces h by its own correlation at the current
-//! role = "passage"                           # flow (h_w_per_m2_k x area_m2), never both
+//! [[ties]]                                   # fluid-to-wall film per (node, terminal): the
+//! terminal = "passages_1_3"                  # terminal's h on the node's share of its wall
+//! node = "passages_1_3.1"                    # (areas of a terminal's ties sum to the wall's);
+//! role = "passage"                           # the simulator takes h as is OR replaces it by its
+//!                                            # own correlation at the current flow, never both
 //! h_w_per_m2_k = 2000.0
 //! area_m2 = 0.00711
 //! conductance_w_per_k = 14.2

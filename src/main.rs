@@ -63,7 +63,7 @@ struct ReduceArgs {
     /// Without a spec: step amplitude (K).
     #[arg(long, default_value = "1", allow_hyphen_values = true)]
     step_amplitude_k: String,
-    /// Without a spec: record duration (s); default 6 x the slowest time constant.
+    /// Without a spec: record duration (s); default 8 x the slowest time constant.
     #[arg(long)]
     duration_s: Option<String>,
     /// Unit of the mesh coordinates (m, mm, cm, in); overrides the spec's.
@@ -475,7 +475,8 @@ fn run_reduce(a: ReduceArgs) -> Result<()> {
     eprintln!("{}", lumpkit::reduce::report::summary(&red.result));
     let target = spec.bind(&m)?.fit.target_error;
     // A network an order of magnitude off its target is not a result: no lump file, exit 1.
-    let usable = red.result.max_error_fitted.is_finite() && red.result.max_error_fitted <= 10.0 * target;
+    let judged = red.result.max_error_fitted_floored;
+    let usable = judged.is_finite() && judged <= 10.0 * target;
     if !usable {
         if a.json {
             print_json(&serde_json::to_value(&red.result)?)?;
@@ -483,7 +484,7 @@ fn run_reduce(a: ReduceArgs) -> Result<()> {
         bail!(
             "{}: the lumped-network fit failed (worst fitted error {:.1} %, target {:.1} %); no lump file written",
             a.mesh.display(),
-            100.0 * red.result.max_error_fitted,
+            100.0 * judged,
             100.0 * target
         );
     }
@@ -510,7 +511,7 @@ fn run_reduce(a: ReduceArgs) -> Result<()> {
     if a.json {
         print_json(&serde_json::to_value(&red.result)?)?;
     }
-    if red.result.max_error_fitted > target {
+    if judged > target {
         eprintln!("warning: the fit missed its target (see warnings above)");
     }
     Ok(())

@@ -93,8 +93,33 @@ fn lump_file_round_trips() {
     let f = lumpkit::lumpfile::LumpFile::read(&out).unwrap();
     assert_eq!(f.nodes.len(), v["nodes"].as_array().unwrap().len());
     assert_eq!(f.links.len(), v["links"].as_array().unwrap().len());
-    assert_eq!(f.ties.len(), 9);
-    assert_eq!(f.ties[0].role, "passage");
+    // One tie per (node, terminal); a terminal's ties share its wall: their areas sum to the
+    // group's area and every one carries the terminal's h (the film is counted once).
+    assert_eq!(f.ties.len(), v["ties"].as_array().unwrap().len());
+    let terminals: Vec<&str> = v["terminals"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|t| t.as_str().unwrap())
+        .collect();
+    assert_eq!(terminals.len(), 9);
+    for t in &terminals {
+        let ties: Vec<_> = f.ties.iter().filter(|x| x.terminal == *t).collect();
+        assert!(!ties.is_empty(), "terminal {t} has no tie");
+        let area: f64 = ties.iter().map(|x| x.area_m2).sum();
+        let film: f64 = ties.iter().map(|x| x.conductance_w_per_k).sum();
+        let h = ties[0].h_w_per_m2_k;
+        assert!(ties.iter().all(|x| x.h_w_per_m2_k == h));
+        assert!(
+            (film - h * area).abs() <= 1e-9 * film,
+            "{t}: {film} vs {h} x {area}"
+        );
+    }
+    assert!(f
+        .ties
+        .iter()
+        .filter(|x| x.terminal == "passages_1_3")
+        .all(|x| x.role == "passage"));
     assert_eq!(f.provenance.mesh_hash, v["mesh_hash"].as_str().unwrap());
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -8,7 +8,13 @@
 //!    each curve scaled by its own maximum (the accuracy metric of 7.2), with the steady
 //!    fluid-to-fluid matrix kept as weighted residuals.
 //! 3. Internal (non-contact) nodes are added one at a time, each tied to every other node, and
-//!    the count is chosen by the error it buys (`internal_nodes = "auto"`).
+//!    the count is chosen by the error it buys.
+//!
+//! That *contact* family is the paper's topology. When the FEM fields are at hand the reduction
+//! uses the *cluster* family instead ([`super::cluster`]): the body's nodes are grouped by their
+//! steady temperatures, each group becomes a node with its exact capacitance, its share of each
+//! terminal's film and links from the exact FEM heat flows between groups, and the same
+//! refinement follows; the number of groups is chosen by the error it buys.
 
 use super::network::{Input, Network};
 use super::ReduceError;
@@ -47,6 +53,18 @@ pub struct FitOptions {
     pub target_error: f64,
     /// Weight of the steady-matrix residuals relative to the history residuals.
     pub steady_weight: f64,
+    /// Cluster family: fixed number of nodes, or None to choose by the error it buys.
+    pub nodes: Option<usize>,
+    /// Cluster family: largest number of nodes tried in automatic mode.
+    pub max_nodes: usize,
+    /// Levenberg–Marquardt iteration limit per network size.
+    pub max_iterations: usize,
+    /// Curves are judged with their 7.2-metric denominator floored at this fraction of their
+    /// input's largest response. A coupling smaller than that (two mounts at the ends of an
+    /// actuator: 4e-6 of the main response) is below the FEM's own discretization error, so its
+    /// relative error says nothing about the network; the strict metric is still reported.
+    /// The fit's residuals use the same floor.
+    pub coupling_floor: f64,
 }
 
 impl Default for FitOptions {
@@ -55,7 +73,11 @@ impl Default for FitOptions {
             internal_nodes: None,
             max_internal_nodes: 3,
             target_error: 0.02,
-            steady_weight: 0.1,
+            steady_weight: 1.0,
+            nodes: None,
+            max_nodes: 60,
+            max_iterations: 600,
+            coupling_floor: 1e-3,
         }
     }
 }
@@ -63,7 +85,9 @@ impl Default for FitOptions {
 /// One tried network size.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Trial {
-    /// Internal nodes.
+    /// Nodes in all.
+    pub nodes: usize,
+    /// Internal (non-contact) nodes.
     pub internal_nodes: usize,
     /// Worst error on the fitted inputs.
     pub max_error_relative: f64,
@@ -128,48 +152,112 @@ fn topology(n_contact: usize, k: usize) -> Vec<(usize, usize)> {
     (0..n).flat_map(|i| (i + 1..n).map(move |j| (i, j))).collect()
 }
 
+/// The structure of a network under refinement: links and ties (node, terminal). Parameters are
+/// `[ln C (nodes) | ln G (links) | ln w (ties of terminals with several ties)]`; the ties of a
+/// terminal share its total film `H_m` in proportion to `w`.
+#[derive(Debug, Clone)]
+pub struct Layout {
+    /// Nodes.
+    pub nodes: usize,
+    /// Linked node pairs.
+    pub pairs: Vec<(usize, usize)>,
+    /// Ties (node, terminal).
+    pub ties: Vec<(usize, usize)>,
+}
+
+impl Layout {
+    fn free_ties(&self, nt: usize) -> Vec<bool> {
+        let mut count = vec![0usize; nt];
+        for t in &self.ties {
+            count[t.1] += 1;
+        }
+        self.ties.iter().map(|t| count[t.1] > 1).collect()
+    }
+
+    /// Parameters of a network with this layout.
+    pub fn parameters(&self, net: &Network) -> Vec<f64> {
+        let floor = 1e-12 * net.capacitance.iter().fold(0.0f64, |a, &b| a.max(b)).max(1e-300);
+        let mut p: Vec<f64> = net.capacitance.iter().map(|c| c.max(floor).ln()).collect();
+        p.extend(net.links.iter().map(|l| l.2.max(1e-300).ln()));
+        let free = self.free_ties(net.n_terminals);
+        for (t, f) in net.ties.iter().zip(free) {
+            if f {
+                p.push(t.2.max(1e-300).ln());
+            }
+        }
+        p
+    }
+
+    /// The network of parameters `p`, with terminal films `films`.
+    pub fn network(&self, p: &[f64], films: &[f64]) -> Network {
+        let nt = films.len();
+        let n = self.nodes;
+        // Logarithmic parameters, clamped so that a trial step cannot overflow.
+        let ex = |x: &f64| x.clamp(-60.0, 60.0).exp();
+        let capacitance: Vec<f64> = p[..n].iter().map(ex).collect();
+        let np = self.pairs.len();
+        let links = self
+            .pairs
+            .iter()
+            .zip(&p[n..n + np])
+            .map(|(&(a, b), x)| (a, b, ex(x)))
+            .collect();
+        let free = self.free_ties(nt);
+        let mut w = Vec::with_capacity(self.ties.len());
+        let mut k = n + np;
+        for f in &free {
+            if *f {
+                w.push(ex(&p[k]));
+                k += 1;
+            } else {
+                w.push(1.0);
+            }
+        }
+        let mut sum = vec![0.0; nt];
+        for (t, wi) in self.ties.iter().zip(&w) {
+            sum[t.1] += wi;
+        }
+        let ties = self
+            .ties
+            .iter()
+            .zip(&w)
+            .map(|(&(a, m), wi)| (a, m, films[m] * wi / sum[m]))
+            .collect();
+        Network {
+            n_terminals: nt,
+            capacitance,
+            links,
+            ties,
+        }
+    }
+}
+
 struct Problem<'a> {
     data: &'a FitData,
-    nt: usize,
-    k: usize,
-    pairs: Vec<(usize, usize)>,
+    layout: Layout,
     scales: Vec<Vec<f64>>,
     steady_scale: Vec<Vec<f64>>,
     steady_weight: f64,
 }
 
 impl Problem<'_> {
-    fn network(&self, p: &[f64]) -> Network {
-        let n = self.nt + self.k;
-        // Logarithmic parameters, clamped so that a trial step cannot overflow.
-        let capacitance: Vec<f64> = p[..n].iter().map(|x| x.clamp(-60.0, 60.0).exp()).collect();
-        let links = self
-            .pairs
-            .iter()
-            .zip(&p[n..])
-            .map(|(&(a, b), x)| (a, b, x.clamp(-60.0, 60.0).exp()))
-            .collect();
-        Network {
-            n_contact: self.nt,
-            n_internal: self.k,
-            capacitance,
-            links,
-            ties: self.data.ties.clone(),
-        }
+    fn nt(&self) -> usize {
+        self.data.ties.len()
     }
     fn residual_count(&self) -> usize {
-        let ni = self.data.inputs.len();
-        ni * self.nt * (self.data.times.len() + 1) + self.nt * self.nt
+        let nt = self.nt();
+        self.data.inputs.len() * nt * (self.data.times.len() + 1) + nt * nt
     }
     fn residuals(&self, p: &[f64], out: &mut [f64]) -> Result<(), ReduceError> {
-        let net = self.network(p);
+        let nt = self.nt();
+        let net = self.layout.network(p, &self.data.ties);
         let modes = net.modes().map_err(|e| ReduceError::Fit(e.to_string()))?;
         let mut r = 0;
         let mut times = self.data.times.clone();
         times.push(1e30); // equilibrium
         for (i, input) in self.data.inputs.iter().enumerate() {
             let e = net.absorbed(&modes, input, &times);
-            for m in 0..self.nt {
+            for m in 0..nt {
                 let s = self.scales[i][m];
                 for (k, v) in e[m].iter().enumerate() {
                     let fem = if k < self.data.times.len() {
@@ -185,33 +273,40 @@ impl Problem<'_> {
         let lf = net
             .steady_fluid_matrix()
             .map_err(|e| ReduceError::Fit(e.to_string()))?;
-        for m in 0..self.nt {
-            for i in 0..self.nt {
+        for m in 0..nt {
+            for i in 0..nt {
                 out[r] =
                     self.steady_weight * (lf[m][i] - self.data.fluid_matrix[m][i]) / self.steady_scale[m][i];
                 r += 1;
             }
         }
+        if out.iter().any(|v| !v.is_finite()) {
+            return Err(ReduceError::Fit("non-finite network response".into()));
+        }
         Ok(())
     }
 }
 
-/// Errors of a network on given inputs, against FEM curves `[input][terminal][time]`.
+/// Errors of a network on given inputs, against FEM curves `[input][terminal][time]`, each
+/// denominator floored at `floor` times the input's largest response.
 pub fn network_errors(
     net: &Network,
     inputs: &[Input],
     times: &[f64],
     fem: &[Vec<Vec<f64>>],
+    floor: f64,
 ) -> Result<Vec<Vec<f64>>, ReduceError> {
     let modes = net.modes().map_err(|e| ReduceError::Fit(e.to_string()))?;
     Ok(inputs
         .iter()
         .zip(fem)
-        .map(|(inp, f)| curve_errors(&net.absorbed(&modes, inp, times), f))
+        .map(|(inp, f)| curve_errors_floored(&net.absorbed(&modes, inp, times), f, floor))
         .collect())
 }
 
-fn initial_contact_network(data: &FitData) -> Result<Vec<f64>, ReduceError> {
+/// Contact family start: one contact node per terminal, links from the de-embedded steady
+/// matrix, capacitances by NNLS on the first moments.
+fn initial_contact_network(data: &FitData) -> Result<(Network, Layout), ReduceError> {
     let nt = data.ties.len();
     let pairs = topology(nt, 0);
     let gmax = pairs
@@ -224,11 +319,10 @@ fn initial_contact_network(data: &FitData) -> Result<Vec<f64>, ReduceError> {
         .map(|&(a, b)| (a, b, (-data.contact_laplacian[a][b]).max(1e-9 * gmax)))
         .collect();
     let mut net = Network {
-        n_contact: nt,
-        n_internal: 0,
+        n_terminals: nt,
         capacitance: vec![1.0; nt],
         links,
-        ties: data.ties.clone(),
+        ties: (0..nt).map(|m| (m, m, data.ties[m])).collect(),
     };
     // NNLS on the first moments: E_mi(∞) = Σ_n C_n B^n_mi, each entry scaled like the fit.
     let basis = net
@@ -243,154 +337,52 @@ fn initial_contact_network(data: &FitData) -> Result<Vec<f64>, ReduceError> {
     let (c, _) = nnls(&a, &b);
     let floor = 1e-4 * data.body_capacitance / nt as f64;
     net.capacitance = c.iter().map(|&x| x.max(floor)).collect();
-    let mut p: Vec<f64> = net.capacitance.iter().map(|c| c.ln()).collect();
-    p.extend(net.links.iter().map(|l| l.2.ln()));
-    Ok(p)
+    let layout = Layout {
+        nodes: nt,
+        pairs,
+        ties: (0..nt).map(|m| (m, m)).collect(),
+    };
+    Ok((net, layout))
 }
 
 /// Add one internal node linked to every existing node: it takes 15 % of the capacitance, its
 /// links a tenth of the mean existing link.
-fn grow(p: &[f64], n_old: usize, pairs: &[(usize, usize)], body_c: f64) -> (Vec<f64>, Vec<(usize, usize)>) {
-    let mut c: Vec<f64> = p[..n_old].iter().map(|x| x.exp()).collect();
-    let total: f64 = c.iter().sum();
+fn grow(net: &Network, layout: &Layout, body_c: f64) -> (Network, Layout) {
+    let n_old = net.nodes();
+    let total: f64 = net.capacitance.iter().sum();
     let share = 0.15 * total.min(body_c);
-    for v in &mut c {
-        *v *= 1.0 - share / total;
-    }
-    c.push(share);
-    let mean_link = p[n_old..].iter().map(|x| x.exp()).sum::<f64>() / pairs.len().max(1) as f64;
-    let mut out: Vec<f64> = c.iter().map(|v| v.ln()).collect();
-    out.extend_from_slice(&p[n_old..]);
-    let mut new_pairs = pairs.to_vec();
+    let mut capacitance: Vec<f64> = net
+        .capacitance
+        .iter()
+        .map(|v| v * (1.0 - share / total))
+        .collect();
+    capacitance.push(share);
+    let mean_link = net.links.iter().map(|l| l.2).sum::<f64>() / net.links.len().max(1) as f64;
+    let mut links = net.links.clone();
+    let mut pairs = layout.pairs.clone();
     for x in 0..n_old {
-        new_pairs.push((x, n_old));
-        out.push((0.1 * mean_link).max(1e-12).ln());
+        pairs.push((x, n_old));
+        links.push((x, n_old, (0.1 * mean_link).max(1e-12)));
     }
-    (out, new_pairs)
-}
-
-/// Starting point of the *region* topology: each terminal's contact node (10 % of its region's
-/// capacitance) in series with a region node (the rest), regions linked pairwise, with links
-/// from the de-embedded steady matrix (the fit restores the exact steady state).
-fn initial_regions(data: &FitData, region_c: &[f64]) -> (Vec<f64>, Vec<(usize, usize)>) {
-    let nt = data.ties.len();
-    let mut pairs = Vec::new();
-    let mut p = Vec::new();
-    for &c in region_c {
-        p.push((0.1 * c).max(1e-9 * data.body_capacitance).ln());
-    }
-    for &c in region_c {
-        p.push((0.9 * c).max(1e-9 * data.body_capacitance).ln());
-    }
-    let gmax = (0..nt)
-        .flat_map(|i| (0..nt).map(move |j| (i, j)))
-        .filter(|(i, j)| i != j)
-        .map(|(i, j)| -data.contact_laplacian[i][j])
-        .fold(0.0, f64::max)
-        .max(1e-12);
-    for i in 0..nt {
-        let sum: f64 = (0..nt)
-            .filter(|&j| j != i)
-            .map(|j| (-data.contact_laplacian[i][j]).max(0.0))
-            .sum();
-        pairs.push((i, nt + i));
-        p.push((10.0 * sum + data.ties[i]).max(1e-9 * gmax).ln());
-    }
-    for i in 0..nt {
-        for j in i + 1..nt {
-            pairs.push((nt + i, nt + j));
-            p.push((1.2 * -data.contact_laplacian[i][j]).max(1e-9 * gmax).ln());
-        }
-    }
-    (p, pairs)
-}
-
-struct Run {
-    p: Vec<f64>,
-    outcome: FitOutcome,
-}
-
-#[allow(clippy::too_many_arguments)]
-fn run_lm(
-    data: &FitData,
-    k: usize,
-    pairs: Vec<(usize, usize)>,
-    p0: &[f64],
-    scales: &[Vec<f64>],
-    steady_scale: &[Vec<f64>],
-    steady_weight: f64,
-    label: &str,
-) -> Result<Run, ReduceError> {
-    let nt = data.ties.len();
-    if p0.iter().any(|v| !v.is_finite()) {
-        return Err(ReduceError::Fit(format!(
-            "non-finite initial network parameters ({label})"
-        )));
-    }
-    let prob = Problem {
-        data,
-        nt,
-        k,
-        pairs,
-        scales: scales.to_vec(),
-        steady_scale: steady_scale.to_vec(),
-        steady_weight,
-    };
-    let m = prob.residual_count();
-    let lm_opts = LmOptions {
-        max_iterations: 400,
-        cost_tolerance: 1e-10,
-        ..Default::default()
-    };
-    let r = levenberg_marquardt(
-        |x: &[f64], out: &mut [f64]| prob.residuals(x, out),
-        p0,
-        m,
-        &lm_opts,
-    )?;
-    if !r.converged {
-        return Err(ReduceError::Fit(format!(
-            "network fit ({label}, {k} internal node(s)) did not converge in {} iterations (cost {:.3e})",
-            r.iterations, r.cost
-        )));
-    }
-    let net = prob.network(&r.x);
-    let errors = network_errors(&net, &data.inputs, &data.times, &data.fem)?;
-    let max_error = errors.iter().flatten().fold(0.0f64, |a, &b| a.max(b));
-    let rms = (2.0 * r.cost / m as f64).sqrt();
-    let trial = Trial {
-        internal_nodes: k,
-        max_error_relative: max_error,
-        iterations: r.iterations,
-        stop_reason: format!("{label}: {}", r.reason),
-    };
-    Ok(Run {
-        p: r.x,
-        outcome: FitOutcome {
-            network: net,
-            errors,
-            max_error,
-            rms_residual: rms,
-            trials: vec![trial],
+    (
+        Network {
+            capacitance,
+            links,
+            ..net.clone()
         },
-    })
+        Layout {
+            nodes: n_old + 1,
+            pairs,
+            ties: layout.ties.clone(),
+        },
+    )
 }
 
-/// Fit the network (see module docs). Two families are tried: contact nodes with added fully
-/// linked internal nodes, and (when region capacitances are known) one region node behind each
-/// contact node; the smallest network meeting the target wins, else the most accurate.
-pub fn fit_network(data: &FitData, opts: &FitOptions) -> Result<FitOutcome, ReduceError> {
-    fit_network_with_regions(data, None, opts)
-}
-
-/// As [`fit_network`], with the capacitance of each terminal's region of the body (J/K).
-pub fn fit_network_with_regions(
-    data: &FitData,
-    region_c: Option<&[f64]>,
-    opts: &FitOptions,
-) -> Result<FitOutcome, ReduceError> {
+/// Residual scales of the fit: each curve by its own largest value (floored at `floor` times
+/// the input's largest), each steady entry by its own magnitude (floored at 1e-3 of the largest).
+fn scales(data: &FitData, floor: f64) -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
     let nt = data.ties.len();
-    let scales: Vec<Vec<f64>> = (0..data.inputs.len())
+    let curves: Vec<Vec<f64>> = (0..data.inputs.len())
         .map(|i| {
             let global = (0..nt).map(|m| data.fem_final[i][m].abs()).fold(0.0, f64::max);
             (0..nt)
@@ -398,7 +390,7 @@ pub fn fit_network_with_regions(
                     let s = data.fem[i][m]
                         .iter()
                         .fold(data.fem_final[i][m].abs(), |a, v| a.max(v.abs()));
-                    s.max(1e-3 * global).max(1e-300)
+                    s.max(floor * global).max(1e-300)
                 })
                 .collect()
         })
@@ -409,76 +401,117 @@ pub fn fit_network_with_regions(
         .enumerate()
         .map(|(i, r)| r[i].abs())
         .fold(0.0, f64::max);
-    let steady_scale: Vec<Vec<f64>> = data
+    let steady: Vec<Vec<f64>> = data
         .fluid_matrix
         .iter()
         .map(|r| r.iter().map(|v| v.abs().max(1e-3 * lf_max).max(1e-300)).collect())
         .collect();
-    let w = opts.steady_weight;
+    (curves, steady)
+}
+
+/// Refine a network of the given layout against the FEM data (Levenberg–Marquardt); a run that
+/// does not converge is an error.
+pub fn refine(
+    data: &FitData,
+    start: &Network,
+    layout: &Layout,
+    opts: &FitOptions,
+    label: &str,
+) -> Result<FitOutcome, ReduceError> {
+    let p0 = layout.parameters(start);
+    if p0.iter().any(|v| !v.is_finite()) {
+        return Err(ReduceError::Fit(format!(
+            "non-finite initial network parameters ({label})"
+        )));
+    }
+    let (curve_scale, steady_scale) = scales(data, opts.coupling_floor);
+    let prob = Problem {
+        data,
+        layout: layout.clone(),
+        scales: curve_scale,
+        steady_scale,
+        steady_weight: opts.steady_weight,
+    };
+    let m = prob.residual_count();
+    let lm_opts = LmOptions {
+        max_iterations: opts.max_iterations,
+        cost_tolerance: 1e-10,
+        ..Default::default()
+    };
+    let r = levenberg_marquardt(
+        |x: &[f64], out: &mut [f64]| prob.residuals(x, out),
+        &p0,
+        m,
+        &lm_opts,
+    )?;
+    let k = layout.nodes
+        - layout
+            .ties
+            .iter()
+            .map(|t| t.0)
+            .collect::<std::collections::BTreeSet<_>>()
+            .len();
+    if !r.converged {
+        return Err(ReduceError::Fit(format!(
+            "network fit ({label}, {} nodes) did not converge in {} iterations (cost {:.3e})",
+            layout.nodes, r.iterations, r.cost
+        )));
+    }
+    let net = layout.network(&r.x, &data.ties);
+    let errors = network_errors(&net, &data.inputs, &data.times, &data.fem, opts.coupling_floor)?;
+    let max_error = errors.iter().flatten().fold(0.0f64, |a, &b| a.max(b));
+    let rms = (2.0 * r.cost / m as f64).sqrt();
+    let trial = Trial {
+        nodes: layout.nodes,
+        internal_nodes: k,
+        max_error_relative: max_error,
+        iterations: r.iterations,
+        stop_reason: format!("{label}: {}", r.reason),
+    };
+    Ok(FitOutcome {
+        network: net,
+        errors,
+        max_error,
+        rms_residual: rms,
+        trials: vec![trial],
+    })
+}
+
+/// Fit the contact family (see module docs): one contact node per terminal and `internal_nodes`
+/// fully linked internal nodes (or, with `None`, the fewest up to `max_internal_nodes` that
+/// meet the target, else the most accurate).
+pub fn fit_network(data: &FitData, opts: &FitOptions) -> Result<FitOutcome, ReduceError> {
     let mut trials = Vec::new();
     let mut candidates: Vec<FitOutcome> = Vec::new();
-    let target_met = |c: &[FitOutcome]| {
-        opts.internal_nodes.is_none() && c.iter().any(|o| o.max_error <= opts.target_error)
-    };
-    // Family 1: contact nodes, then fully linked internal nodes.
     let max_k = opts.internal_nodes.unwrap_or(opts.max_internal_nodes);
-    let mut p = initial_contact_network(data)?;
-    let mut pairs = topology(nt, 0);
+    let (mut net, mut layout) = initial_contact_network(data)?;
     for k in 0..=max_k {
         if k > 0 {
-            let (pn, qn) = grow(&p, nt + k - 1, &pairs, data.body_capacitance);
-            p = pn;
-            pairs = qn;
+            (net, layout) = grow(&net, &layout, data.body_capacitance);
         }
-        let run = run_lm(data, k, pairs.clone(), &p, &scales, &steady_scale, w, "contacts")?;
-        p = run.p;
-        trials.extend(run.outcome.trials.clone());
+        let out = refine(data, &net, &layout, opts, "contacts")?;
+        net = out.network.clone();
+        trials.extend(out.trials.clone());
         if opts.internal_nodes.is_none_or(|kk| kk == k) {
-            candidates.push(run.outcome);
+            candidates.push(out);
         }
-        if target_met(&candidates) {
+        if opts.internal_nodes.is_none() && candidates.iter().any(|o| o.max_error <= opts.target_error) {
             break;
         }
     }
-    // Family 2: a region node behind each contact node (automatic mode only).
-    if let (Some(rc), None) = (region_c, opts.internal_nodes) {
-        if !target_met(&candidates) {
-            let (mut p, mut pairs) = initial_regions(data, rc);
-            for extra in 0..=2usize {
-                let k = nt + extra;
-                if extra > 0 {
-                    let (pn, qn) = grow(&p, nt + k - 1, &pairs, data.body_capacitance);
-                    p = pn;
-                    pairs = qn;
-                }
-                // The region family is a second attempt: if it cannot start or converge, the
-                // first family's result stands (and the trial says why).
-                let run = match run_lm(data, k, pairs.clone(), &p, &scales, &steady_scale, w, "regions") {
-                    Ok(r) => r,
-                    Err(e) => {
-                        trials.push(Trial {
-                            internal_nodes: k,
-                            max_error_relative: f64::NAN,
-                            iterations: 0,
-                            stop_reason: format!("regions: {e}"),
-                        });
-                        break;
-                    }
-                };
-                p = run.p;
-                trials.extend(run.outcome.trials.clone());
-                candidates.push(run.outcome);
-                if target_met(&candidates) {
-                    break;
-                }
-            }
-        }
-    }
-    // Smallest network meeting the target, else the most accurate.
+    pick(candidates, trials, opts.target_error)
+}
+
+/// The smallest network meeting the target, else the most accurate.
+pub fn pick(
+    mut candidates: Vec<FitOutcome>,
+    trials: Vec<Trial>,
+    target: f64,
+) -> Result<FitOutcome, ReduceError> {
     let pick = candidates
         .iter()
         .enumerate()
-        .filter(|(_, c)| c.max_error <= opts.target_error)
+        .filter(|(_, c)| c.max_error <= target)
         .min_by_key(|(_, c)| c.network.nodes())
         .map(|(i, _)| i)
         .or_else(|| {
@@ -501,7 +534,7 @@ mod tests {
 
     /// Data of a known network, as the FEM would deliver it.
     fn data_of(net: &Network, t_end: f64) -> FitData {
-        let nt = net.n_contact;
+        let nt = net.n_terminals;
         let times: Vec<f64> = (0..50)
             .map(|k| t_end * 10f64.powf(-3.0 + 3.0 * k as f64 / 49.0))
             .collect();
@@ -517,9 +550,10 @@ mod tests {
             fem_final.push(e.iter().map(|v| v[times.len()]).collect());
         }
         let lf = net.steady_fluid_matrix().unwrap();
-        let contact = crate::reduce::conductance::deembed_films(&lf, &net.ties).unwrap();
+        let films = net.terminal_films();
+        let contact = crate::reduce::conductance::deembed_films(&lf, &films).unwrap();
         FitData {
-            ties: net.ties.clone(),
+            ties: films,
             fluid_matrix: lf,
             contact_laplacian: contact,
             inputs,
@@ -535,11 +569,10 @@ mod tests {
     #[test]
     fn v13_three_node_body_is_recovered() {
         let net = Network {
-            n_contact: 3,
-            n_internal: 0,
+            n_terminals: 3,
             capacitance: vec![2000.0, 5000.0, 1000.0],
             links: vec![(0, 1, 3.0), (1, 2, 1.5), (0, 2, 0.5)],
-            ties: vec![10.0, 20.0, 5.0],
+            ties: vec![(0, 0, 10.0), (1, 1, 20.0), (2, 2, 5.0)],
         };
         let data = data_of(&net, 5000.0);
         let out = fit_network(
@@ -562,15 +595,14 @@ mod tests {
     #[test]
     fn hidden_internal_node_is_found_automatically() {
         let net = Network {
-            n_contact: 3,
-            n_internal: 1,
+            n_terminals: 3,
             capacitance: vec![500.0, 800.0, 300.0, 6000.0],
             links: vec![(0, 1, 2.0), (0, 3, 1.0), (1, 3, 0.7), (2, 3, 0.4)],
-            ties: vec![10.0, 20.0, 5.0],
+            ties: vec![(0, 0, 10.0), (1, 1, 20.0), (2, 2, 5.0)],
         };
         let data = data_of(&net, 20000.0);
         let out = fit_network(&data, &FitOptions::default()).unwrap();
         assert!(out.max_error < 0.02, "{} with {:?}", out.max_error, out.trials);
-        assert!(out.network.n_internal >= 1);
+        assert!(out.network.nodes() >= 4);
     }
 }

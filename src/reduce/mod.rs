@@ -13,6 +13,7 @@
 //! The spec format is documented in [`spec`]; the lump file written with `--out` in
 //! [`crate::lumpfile`].
 
+pub mod cluster;
 pub mod conductance;
 pub mod fit;
 pub mod network;
@@ -74,9 +75,11 @@ pub struct AccuracyOut {
     pub fitted: bool,
     /// 7.2 metric.
     pub error_relative: f64,
-    /// The same with the denominator floored at 1 % of the input's largest response (curves
-    /// far below the main response are judged against that floor; see the issue note).
-    pub error_relative_floor_1pct: f64,
+    /// The same with the denominator floored at `coupling_floor` times the input's largest
+    /// response: the error the fit is judged by (see [`fit::FitOptions::coupling_floor`]).
+    pub error_relative_floored: f64,
+    /// True when this curve's largest value is below that floor (a negligible coupling).
+    pub negligible: bool,
 }
 
 /// Table-1-style row.
@@ -158,8 +161,13 @@ pub struct ReduceResult {
     pub max_error_fitted: f64,
     /// Worst error on held-out inputs.
     pub max_error_held_out: f64,
-    /// Worst error on the fitted inputs with the 1 % floor.
-    pub max_error_fitted_floor_1pct: f64,
+    /// Worst error on the fitted inputs, denominators floored at `coupling_floor` (the judged
+    /// error: the fit's target applies to it).
+    pub max_error_fitted_floored: f64,
+    /// The same on the held-out inputs.
+    pub max_error_held_out_floored: f64,
+    /// Floor of the judged error, as a fraction of each input's largest response.
+    pub coupling_floor: f64,
     /// Fit trials (internal node counts).
     pub fit_trials: Vec<fit::Trial>,
     /// Table 1 (all passages stepped).
@@ -254,7 +262,7 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         / gbmax.max(1e-300);
     // Time scale.
     let tau = body.slowest_time_constant()?;
-    let t_end = bound.duration_s.unwrap_or(6.0 * tau);
+    let t_end = bound.duration_s.unwrap_or(8.0 * tau);
     let stretches = graded_stretches(t_end, bound.steps_per_stretch);
     let amp = bound.step_amplitude_k;
     // Inputs: N unit steps (fitted) + held-out patterns.
@@ -349,27 +357,29 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         fem_final: fem_final[..n_fit].to_vec(),
         body_capacitance: body_c,
     };
-    let region_c = body.region_capacitances();
     if let Ok(path) = std::env::var("LUMPKIT_DUMP_FIT") {
         // Developer aid: the fit's input data, for studying the fit outside lumpkit.
         let v = serde_json::json!({"ties": data.ties, "fluid": data.fluid_matrix, "contact": data.contact_laplacian,
-            "times": data.times, "fem": data.fem, "fem_final": data.fem_final, "body_c": data.body_capacitance, "region_c": region_c});
+            "times": data.times, "fem": data.fem, "fem_final": data.fem_final, "body_c": data.body_capacitance});
         let _ = std::fs::write(path, v.to_string());
     }
-    let outcome = fit::fit_network_with_regions(&data, Some(&region_c), &bound.fit)?;
+    // A fixed number of internal nodes asks for the paper's topology (contact nodes and fully
+    // linked internal nodes); otherwise the cluster family built from the FEM fields.
+    let outcome = if bound.fit.internal_nodes.is_some() {
+        fit::fit_network(&data, &bound.fit)?
+    } else {
+        let fields = body.field_data()?;
+        cluster::fit_clusters(&data, &fields, &bound.fit)?
+    };
     stats.fit_s = tf.elapsed().as_secs_f64();
     let net = outcome.network.clone();
     let modes = net.modes().map_err(|e| ReduceError::Fit(e.to_string()))?;
-    let node_name = |n: usize| {
-        if n < nt {
-            names[n].clone()
-        } else {
-            format!("internal_{}", n - nt + 1)
-        }
-    };
+    let node_names = node_names(&net, &names);
+    let node_name = |n: usize| node_names[n].clone();
     let mut absorbed_heat = Vec::new();
     let mut accuracy = Vec::new();
-    let (mut max_fit, mut max_held, mut max_floor): (f64, f64, f64) = (0.0, 0.0, 0.0);
+    let (mut max_fit, mut max_held, mut max_floor, mut max_held_floor): (f64, f64, f64, f64) =
+        (0.0, 0.0, 0.0, 0.0);
     let mut lumped_final = vec![vec![0.0; nt]; inputs.len()];
     for (c, inp) in inputs.iter().enumerate() {
         let mut times = grid.clone();
@@ -377,7 +387,8 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         let lp = net.absorbed(&modes, inp, &times);
         let lp_grid: Vec<Vec<f64>> = lp.iter().map(|v| v[..grid.len()].to_vec()).collect();
         let errs = fit::curve_errors(&lp_grid, &fem_grid[c]);
-        let floored = fit::curve_errors_floored(&lp_grid, &fem_grid[c], 0.01);
+        let floored = fit::curve_errors_floored(&lp_grid, &fem_grid[c], bound.fit.coupling_floor);
+        let global = fem_grid[c].iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
         for m in 0..nt {
             lumped_final[c][m] = lp[m][grid.len()];
             accuracy.push(AccuracyOut {
@@ -385,12 +396,15 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
                 input: inp.name.clone(),
                 fitted: c < n_fit,
                 error_relative: errs[m],
-                error_relative_floor_1pct: floored[m],
+                error_relative_floored: floored[m],
+                negligible: fem_grid[c][m].iter().fold(0.0f64, |a, v| a.max(v.abs()))
+                    < bound.fit.coupling_floor * global,
             });
             if c < n_fit {
                 max_floor = max_floor.max(floored[m]);
                 max_fit = max_fit.max(errs[m]);
             } else {
+                max_held_floor = max_held_floor.max(floored[m]);
                 max_held = max_held.max(errs[m]);
             }
             absorbed_heat.push(AbsorbedOut {
@@ -402,11 +416,18 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
             });
         }
     }
-    if max_fit > bound.fit.target_error {
+    if max_floor > bound.fit.target_error {
         warnings.push(format!(
-            "worst fitted error {:.2} % exceeds the target {:.2} % (try more internal nodes or a finer mesh)",
-            100.0 * max_fit,
+            "worst fitted error {:.2} % exceeds the target {:.2} % (try more nodes or a finer mesh)",
+            100.0 * max_floor,
             100.0 * bound.fit.target_error
+        ));
+    } else if max_fit > bound.fit.target_error {
+        warnings.push(format!(
+            "the strict 7.2 metric is {:.2} % on a negligible coupling (below {:.0e} of its input's largest response); judged against that floor the worst is {:.2} %",
+            100.0 * max_fit,
+            bound.fit.coupling_floor,
+            100.0 * max_floor
         ));
     }
     // Table 1 from the all-passages step, at the end of the record (tail included).
@@ -449,15 +470,18 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
     stats.effective_mass_s = te.elapsed().as_secs_f64();
     stats.total_s = t_start.elapsed().as_secs_f64();
     let nodes: Vec<NodeOut> = (0..net.nodes())
-        .map(|n| NodeOut {
-            name: node_name(n),
-            capacitance_j_per_k: net.capacitance[n],
-            kind: if n < nt {
-                "contact".into()
-            } else {
-                "internal".into()
-            },
-            terminal: (n < nt).then(|| names[n].clone()),
+        .map(|n| {
+            let terminal = net.primary_terminal(n);
+            NodeOut {
+                name: node_name(n),
+                capacitance_j_per_k: net.capacitance[n],
+                kind: if terminal.is_some() {
+                    "contact".into()
+                } else {
+                    "internal".into()
+                },
+                terminal: terminal.map(|m| names[m].clone()),
+            }
         })
         .collect();
     let links: Vec<Link> = net
@@ -469,17 +493,21 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
             conductance_w_per_k: g,
         })
         .collect();
-    let tie_out: Vec<TieOut> = bound
-        .terminals
+    // One tie per (node, terminal): its film coefficient and its share of the wall's area, so
+    // that h A of a terminal's ties sums to its film.
+    let tie_out: Vec<TieOut> = net
+        .ties
         .iter()
-        .enumerate()
-        .map(|(m, t)| TieOut {
-            terminal: t.name.clone(),
-            node: t.name.clone(),
-            role: role_name(t.role).into(),
-            h_w_per_m2_k: t.h_w_per_m2_k,
-            area_m2: body.disc.group_area_m2[t.group],
-            conductance_w_per_k: ties[m],
+        .map(|&(node, m, g)| {
+            let t = &bound.terminals[m];
+            TieOut {
+                terminal: t.name.clone(),
+                node: node_name(node),
+                role: role_name(t.role).into(),
+                h_w_per_m2_k: t.h_w_per_m2_k,
+                area_m2: g / t.h_w_per_m2_k,
+                conductance_w_per_k: g,
+            }
         })
         .collect();
     let pair_links = |g: &Vec<Vec<f64>>| -> Vec<Link> {
@@ -516,7 +544,9 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         accuracy,
         max_error_fitted: max_fit,
         max_error_held_out: max_held,
-        max_error_fitted_floor_1pct: max_floor,
+        max_error_fitted_floored: max_floor,
+        max_error_held_out_floored: max_held_floor,
+        coupling_floor: bound.fit.coupling_floor,
         fit_trials: outcome.trials.clone(),
         table,
         energy_residual_relative: residual,
@@ -535,6 +565,32 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         lump,
         network: net,
     })
+}
+
+/// Node names: a contact node is named after its terminal (with `.k` when a terminal has
+/// several), an internal node `internal_k`.
+fn node_names(net: &Network, terminals: &[String]) -> Vec<String> {
+    let primary: Vec<Option<usize>> = (0..net.nodes()).map(|n| net.primary_terminal(n)).collect();
+    let mut count = vec![0usize; terminals.len()];
+    for m in primary.iter().flatten() {
+        count[*m] += 1;
+    }
+    let mut seen = vec![0usize; terminals.len()];
+    let mut internal = 0;
+    primary
+        .iter()
+        .map(|p| match p {
+            Some(m) if count[*m] == 1 => terminals[*m].clone(),
+            Some(m) => {
+                seen[*m] += 1;
+                format!("{}.{}", terminals[*m], seen[*m])
+            }
+            None => {
+                internal += 1;
+                format!("internal_{internal}")
+            }
+        })
+        .collect()
 }
 
 /// Single-lump effective mass of one operating state: the flowing terminals' fluid follows the
@@ -583,11 +639,10 @@ fn effective_mass_of(
     };
     let lump_e = |c: f64, ua: f64| -> Result<Vec<f64>, ReduceError> {
         let net = Network {
-            n_contact: 1,
-            n_internal: 0,
+            n_terminals: 1,
             capacitance: vec![c],
             links: vec![],
-            ties: vec![ua],
+            ties: vec![(0, 0, ua)],
         };
         let modes = net.modes().map_err(|e| ReduceError::Fit(e.to_string()))?;
         Ok(net.absorbed(&modes, &one_input, &times).remove(0))

@@ -1,14 +1,22 @@
 //! The lumped network of a component and its exact response (PHYSICS.md 7.2).
 //!
-//! Nodes: one *contact* node per terminal (tied to the terminal's fluid by the film `H_m`), and
-//! optional *internal* nodes (no contact). Links are direct conductances between nodes:
-//! `C x' = −A x + H u(t)`, `A = Lap(links) + diag(H)`, `Q_m = H_m (u_m − x_m)` into the body.
+//! Nodes carry capacitances (J/K; a node of zero capacitance is arithmetic). Links are direct
+//! conductances between nodes. *Ties* are films between a terminal's fluid and a node: a
+//! terminal may be tied to several nodes (its wall split into patches that run at different
+//! temperatures), a node tied to any fluid is a *contact* node, the others are *internal*.
+//! With `B` the node x terminal tie matrix (W/K):
+//! `C x' = −A x + B u(t)`, `A = Lap(links) + diag(B 1)`, `Q_m = Σ_a B_am (u_m − x_a)` into the body.
 //!
-//! The heat *absorbed* through terminal m is `E_m(t) = ∫₀ᵗ (Q_m − Q⁰_m) dτ`, where `Q⁰` is the
-//! quasi-steady (`c = 0`) response. With `A v = λ C v` (modes), a unit step of terminal i gives
-//! `E_m = Σ_k H_m φ_mk φ_ik H_i (1 − e^{−λ_k t})/λ_k²`, a unit ramp `Σ_k … (t − (1 − e^{−λ_k t})/λ_k)/λ_k²`;
-//! piecewise-linear inputs are sums of both. These are exact, so the fit compares the FEM
-//! with the network itself, not with a time-stepped approximation of it.
+//! The heat *absorbed* through terminal m is `E_m(t) = ∫₀ᵗ (Q_m − Q⁰_m) dτ`, `Q⁰` the
+//! quasi-steady (`c = 0`) response. With the steady fields `X = A⁻¹ B` and the modes of the
+//! symmetric `M = C^½ A⁻¹ C^½ = V diag(μ) Vᵀ` (μ = 1/λ, time constants), `P = Vᵀ C^½ X`:
+//! a unit step of terminal i gives `E_mi(t) = Ef_mi − Σ_q P_qm P_qi e^{−t/μ_q}` with
+//! `Ef = Xᵀ C X` (the first moments), and a unit ramp `Ef_mi t − Σ_q P_qm P_qi μ_q (1 − e^{−t/μ_q})`;
+//! piecewise-linear inputs are sums of both. These are exact, so the fit compares the FEM with
+//! the network itself, not with a time-stepped approximation of it. The time-constant form is
+//! used (not the eigenvalues of `C^-½ A C^-½`) because the slow modes that carry the stored heat
+//! are then the large, accurately computed eigenvalues, and arithmetic nodes (C = 0) simply
+//! give modes of zero time constant.
 
 use crate::linalg;
 use faer::Mat;
@@ -16,16 +24,14 @@ use faer::Mat;
 /// A lumped RC network of a component.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Network {
-    /// Terminal (contact) nodes are 0..n_contact, in terminal order.
-    pub n_contact: usize,
-    /// Internal nodes follow the contact nodes.
-    pub n_internal: usize,
+    /// Number of terminals (fluids).
+    pub n_terminals: usize,
     /// Capacitance per node (J/K).
     pub capacitance: Vec<f64>,
     /// Direct links (node a, node b, W/K).
     pub links: Vec<(usize, usize, f64)>,
-    /// Film per terminal between its fluid and its contact node (W/K).
-    pub ties: Vec<f64>,
+    /// Films (node, terminal, W/K).
+    pub ties: Vec<(usize, usize, f64)>,
 }
 
 /// A piecewise-linear input history per terminal (relative temperature, K): points `(t, value)`
@@ -86,21 +92,52 @@ impl Input {
     }
 }
 
-/// Modal data of a network.
+/// Modal data of a network (see the module docs).
 pub struct Modes {
-    /// Eigenvalues λ (1/s).
-    pub lambda: Vec<f64>,
-    /// φ = C^{-1/2} V (n x n): node temperatures per unit modal coordinate.
-    pub phi: Mat<f64>,
+    /// Time constants μ (s), zero for the modes of arithmetic nodes.
+    pub time_constant_s: Vec<f64>,
+    /// `P = Vᵀ C^½ X` (modes x terminals, J^½/K).
+    pub p: Mat<f64>,
+    /// First moments `Ef = Xᵀ C X` (terminals x terminals, J/K).
+    pub first_moment: Mat<f64>,
+    /// Steady fields `X = A⁻¹ B` (nodes x terminals).
+    pub steady_field: Mat<f64>,
 }
 
 impl Network {
     /// Total number of nodes.
     pub fn nodes(&self) -> usize {
-        self.n_contact + self.n_internal
+        self.capacitance.len()
     }
 
-    /// `A = Lap(links) + diag(ties)`.
+    /// The node x terminal tie matrix `B` (W/K).
+    pub fn tie_matrix(&self) -> Mat<f64> {
+        let mut b = Mat::<f64>::zeros(self.nodes(), self.n_terminals);
+        for &(a, m, h) in &self.ties {
+            b[(a, m)] += h;
+        }
+        b
+    }
+
+    /// Total film of each terminal (W/K).
+    pub fn terminal_films(&self) -> Vec<f64> {
+        let mut h = vec![0.0; self.n_terminals];
+        for &(_, m, g) in &self.ties {
+            h[m] += g;
+        }
+        h
+    }
+
+    /// The terminal with the largest tie to node `a`, if it is a contact node.
+    pub fn primary_terminal(&self, a: usize) -> Option<usize> {
+        self.ties
+            .iter()
+            .filter(|t| t.0 == a && t.2 > 0.0)
+            .max_by(|x, y| x.2.total_cmp(&y.2))
+            .map(|t| t.1)
+    }
+
+    /// `A = Lap(links) + diag(B 1)`.
     pub fn system(&self) -> Mat<f64> {
         let n = self.nodes();
         let mut a = Mat::<f64>::zeros(n, n);
@@ -110,40 +147,45 @@ impl Network {
             a[(i, j)] -= g;
             a[(j, i)] -= g;
         }
-        for (m, &h) in self.ties.iter().enumerate() {
-            a[(m, m)] += h;
+        for &(node, _, h) in &self.ties {
+            a[(node, node)] += h;
         }
         a
     }
 
-    /// Modes of `A v = λ C v`.
+    /// Steady fields, first moments and modes (see the module docs).
     pub fn modes(&self) -> Result<Modes, linalg::LinalgError> {
         let n = self.nodes();
+        let nt = self.n_terminals;
         let a = self.system();
-        let s: Vec<f64> = self
-            .capacitance
-            .iter()
-            .map(|c| 1.0 / c.max(1e-300).sqrt())
-            .collect();
-        let b = Mat::from_fn(n, n, |i, j| s[i] * a[(i, j)] * s[j]);
-        let (lambda, v) = linalg::sym_eigen(&b)?;
-        let phi = Mat::from_fn(n, n, |i, k| s[i] * v[(i, k)]);
+        let ainv = linalg::inverse(&a)?;
+        let b = self.tie_matrix();
+        let x = &ainv * &b;
+        let c: Vec<f64> = self.capacitance.iter().map(|c| c.max(0.0).sqrt()).collect();
+        let m = Mat::from_fn(n, n, |i, j| c[i] * 0.5 * (ainv[(i, j)] + ainv[(j, i)]) * c[j]);
+        let (mu, v) = linalg::sym_eigen(&m)?;
+        let cx = Mat::from_fn(n, nt, |i, k| c[i] * x[(i, k)]);
+        let p = v.transpose() * &cx;
+        let first_moment = cx.transpose() * &cx;
         Ok(Modes {
-            lambda: lambda.iter().map(|l| l.max(1e-300)).collect(),
-            phi,
+            time_constant_s: mu.iter().map(|&u| u.max(0.0)).collect(),
+            p,
+            first_moment,
+            steady_field: x,
         })
     }
 
-    /// Steady fluid-to-fluid conductance matrix `H − H A⁻¹ H` (terminals x terminals).
+    /// Steady fluid-to-fluid conductance matrix `diag(B 1ᵀ) − Bᵀ A⁻¹ B` (terminals x terminals).
     pub fn steady_fluid_matrix(&self) -> Result<Vec<Vec<f64>>, linalg::LinalgError> {
-        let nt = self.n_contact;
-        let a = self.system();
-        let rhs = Mat::from_fn(self.nodes(), nt, |i, j| if i == j { self.ties[j] } else { 0.0 });
-        let x = linalg::solve(&a, &rhs)?;
+        let nt = self.n_terminals;
+        let b = self.tie_matrix();
+        let x = linalg::solve(&self.system(), &b)?;
+        let btx = b.transpose() * &x;
+        let h = self.terminal_films();
         Ok((0..nt)
             .map(|m| {
                 (0..nt)
-                    .map(|i| if m == i { self.ties[m] } else { 0.0 } - self.ties[m] * x[(m, i)])
+                    .map(|i| if m == i { h[m] } else { 0.0 } - btx[(m, i)])
                     .collect()
             })
             .collect())
@@ -151,9 +193,10 @@ impl Network {
 
     /// Absorbed heat `E_m(t)` (J) for every terminal m at the given times, for one input.
     pub fn absorbed(&self, modes: &Modes, input: &Input, times: &[f64]) -> Vec<Vec<f64>> {
-        let nt = self.n_contact;
-        let n = self.nodes();
+        let nt = self.n_terminals;
+        let nq = modes.time_constant_s.len();
         let mut out = vec![vec![0.0; times.len()]; nt];
+        let mut w = vec![0.0; nq];
         for i in 0..nt {
             for (t0, step, ramp) in input.terms(i) {
                 if step == 0.0 && ramp == 0.0 {
@@ -164,23 +207,29 @@ impl Network {
                     if tau <= 0.0 {
                         continue;
                     }
-                    for q in 0..n {
-                        let lam = modes.lambda[q];
-                        let x = lam * tau;
-                        let one_minus = -(-x).exp_m1();
-                        let f_step = one_minus / (lam * lam);
-                        let f_ramp = if x < 1e-5 {
-                            tau * tau / 2.0 - lam * tau * tau * tau / 6.0
-                        } else {
-                            (tau - one_minus / lam) / (lam * lam)
-                        };
-                        let w = self.ties[i] * modes.phi[(i, q)] * (step * f_step + ramp * f_ramp);
-                        if w == 0.0 {
-                            continue;
+                    // Per mode: the weight of P_qm in E_m.
+                    let mut direct = 0.0; // multiplies Ef_mi
+                    if step != 0.0 {
+                        direct += step;
+                    }
+                    if ramp != 0.0 {
+                        direct += ramp * tau;
+                    }
+                    for q in 0..nq {
+                        let mu = modes.time_constant_s[q];
+                        let decay = if mu > 0.0 { (-tau / mu).exp() } else { 0.0 };
+                        let mut f = step * decay;
+                        if ramp != 0.0 && mu > 0.0 {
+                            f += ramp * mu * (1.0 - decay);
                         }
-                        for m in 0..nt {
-                            out[m][k] += self.ties[m] * modes.phi[(m, q)] * w;
+                        w[q] = f * modes.p[(q, i)];
+                    }
+                    for m in 0..nt {
+                        let mut s = direct * modes.first_moment[(m, i)];
+                        for q in 0..nq {
+                            s -= modes.p[(q, m)] * w[q];
                         }
+                        out[m][k] += s;
                     }
                 }
             }
@@ -188,23 +237,15 @@ impl Network {
         out
     }
 
-    /// Heat absorbed at equilibrium for unit steps, `E_mi(∞) = H_m [A⁻¹ C A⁻¹ H]_mi`, as a
+    /// Absorbed heat at equilibrium for unit steps, `E_mi(∞) = Σ_n C_n X_nm X_ni`, as a
     /// matrix linear in the capacitances: returns, per node n, the N x N contribution per J/K.
     pub fn first_moment_basis(&self) -> Result<Vec<Vec<Vec<f64>>>, linalg::LinalgError> {
-        let nt = self.n_contact;
-        let n = self.nodes();
-        let a = self.system();
-        let rhs = Mat::from_fn(n, nt, |r, j| if r == j { self.ties[j] } else { 0.0 });
-        let x = linalg::solve(&a, &rhs)?; // A⁻¹ H (n x nt)
-        let ainv = linalg::inverse(&a)?;
-        Ok((0..n)
+        let nt = self.n_terminals;
+        let x = linalg::solve(&self.system(), &self.tie_matrix())?;
+        Ok((0..self.nodes())
             .map(|node| {
                 (0..nt)
-                    .map(|m| {
-                        (0..nt)
-                            .map(|i| self.ties[m] * ainv[(m, node)] * x[(node, i)])
-                            .collect()
-                    })
+                    .map(|m| (0..nt).map(|i| x[(node, m)] * x[(node, i)]).collect())
                     .collect()
             })
             .collect())
@@ -220,11 +261,10 @@ mod tests {
         // One node C = 100 J/K tied by H = 2 W/K: tau = 50 s; E(t) = C dT (1 - e^{-t/tau}) for a
         // step; the ramp's lag at long times is r tau, E -> C r (t - tau (1 - e^{-t/tau})).
         let net = Network {
-            n_contact: 1,
-            n_internal: 0,
+            n_terminals: 1,
             capacitance: vec![100.0],
             links: vec![],
-            ties: vec![2.0],
+            ties: vec![(0, 0, 2.0)],
         };
         let modes = net.modes().unwrap();
         let step = Input::step(1, 0, 3.0, "step");
@@ -240,5 +280,45 @@ mod tests {
         let exact = 100.0 * r * (50.0 - 50.0 * (1.0 - (-1.0f64).exp()));
         assert!((e[0][0] - exact).abs() < 1e-9, "{} vs {exact}", e[0][0]);
         assert!((e[0][1] - 100.0).abs() < 1e-6); // equilibrium: C x 1 K
+    }
+
+    #[test]
+    fn split_ties_and_arithmetic_nodes() {
+        // Two nodes in parallel on one fluid (C 100 and 300 J/K, ties 1 and 3 W/K, no link): both
+        // have tau = 100 s, so E(t) = 400 (1 - e^{-t/100}) for a unit step. An arithmetic node
+        // (C = 0) between a fluid and a capacitive node adds a series film: 2 W/K in series with
+        // 2 W/K gives tau = 100 J/K / 1 W/K.
+        let net = Network {
+            n_terminals: 1,
+            capacitance: vec![100.0, 300.0],
+            links: vec![],
+            ties: vec![(0, 0, 1.0), (1, 0, 3.0)],
+        };
+        let modes = net.modes().unwrap();
+        let e = net.absorbed(&modes, &Input::step(1, 0, 1.0, "s"), &[50.0]);
+        assert!(
+            (e[0][0] - 400.0 * (1.0 - (-0.5f64).exp())).abs() < 1e-9,
+            "{}",
+            e[0][0]
+        );
+        let net = Network {
+            n_terminals: 1,
+            capacitance: vec![0.0, 100.0],
+            links: vec![(0, 1, 2.0)],
+            ties: vec![(0, 0, 2.0)],
+        };
+        let modes = net.modes().unwrap();
+        let e = net.absorbed(&modes, &Input::step(1, 0, 1.0, "s"), &[100.0]);
+        assert!(
+            (e[0][0] - 100.0 * (1.0 - (-1.0f64).exp())).abs() < 1e-9,
+            "{}",
+            e[0][0]
+        );
+        let lf = net.steady_fluid_matrix().unwrap();
+        assert!(
+            lf[0][0].abs() < 1e-12,
+            "no other path: no steady flow, {}",
+            lf[0][0]
+        );
     }
 }

@@ -30,7 +30,7 @@ pub fn summary(r: &ReduceResult) -> String {
     let _ = writeln!(
         o,
         "  {:<18} {:>9} {:>12} {:>14} {:>12} {:>10}",
-        "terminal", "role", "h A [W/K]", "C node [J/K]", "err fitted", "err held"
+        "terminal", "role", "h A [W/K]", "C contact [J/K]", "err fitted", "err held"
     );
     for (m, t) in r.terminals.iter().enumerate() {
         let ef = r
@@ -45,31 +45,47 @@ pub fn summary(r: &ReduceResult) -> String {
             .filter(|a| &a.terminal == t && !a.fitted)
             .map(|a| a.error_relative)
             .fold(0.0, f64::max);
+        let film: f64 = r
+            .ties
+            .iter()
+            .filter(|x| &x.terminal == t)
+            .map(|x| x.conductance_w_per_k)
+            .sum();
+        let contact_c: f64 = r
+            .nodes
+            .iter()
+            .filter(|n| n.terminal.as_ref() == Some(t))
+            .map(|n| n.capacitance_j_per_k)
+            .sum();
         let _ = writeln!(
             o,
             "  {:<18} {:>9} {:>12.4} {:>14.2} {:>11.2}% {:>9.2}%",
             t,
             r.roles[m],
-            r.ties[m].conductance_w_per_k,
-            r.nodes[m].capacitance_j_per_k,
+            film,
+            contact_c,
             100.0 * ef,
             100.0 * eh
         );
     }
-    for n in r.nodes.iter().filter(|n| n.kind == "internal") {
+    let internal: Vec<_> = r.nodes.iter().filter(|n| n.kind == "internal").collect();
+    if !internal.is_empty() {
         let _ = writeln!(
             o,
-            "  {:<18} {:>9} {:>12} {:>14.2}",
-            n.name, "internal", "-", n.capacitance_j_per_k
+            "  {} internal node(s), {:.2} J/K in all",
+            internal.len(),
+            internal.iter().map(|n| n.capacitance_j_per_k).sum::<f64>()
         );
     }
     let _ = writeln!(
         o,
-        "  network capacitance fraction {:.4}; worst error fitted {:.2} % (with a 1 % floor {:.2} %), held out {:.2} %; protocols A/B differ by {:.2} %",
+        "  network capacitance fraction {:.4}; worst error fitted {:.2} % (floored at {:.0e}: {:.2} %), held out {:.2} % ({:.2} %); protocols A/B differ by {:.2} %",
         r.network_capacitance_fraction,
         100.0 * r.max_error_fitted,
-        100.0 * r.max_error_fitted_floor_1pct,
+        r.coupling_floor,
+        100.0 * r.max_error_fitted_floored,
         100.0 * r.max_error_held_out,
+        100.0 * r.max_error_held_out_floored,
         100.0 * r.protocol_difference_relative
     );
     for e in &r.effective_mass {

@@ -3,6 +3,7 @@
 //! (Method A), the slowest thermal mode, and the transient absorbed heat per terminal for a set
 //! of inputs run together as right-hand sides of one factorization per time stretch.
 
+use super::cluster::FieldData;
 use super::network::Input;
 use super::ReduceError;
 use crate::fem::linsolve::{LinearSettings, Solver};
@@ -135,63 +136,107 @@ impl<'m> Body<'m> {
             .sum()
     }
 
-    /// Capacitance (J/K) of each terminal's region of the body: every node goes to the terminal
-    /// nearest along mesh edges (multi-source Dijkstra from the terminal walls).
-    pub fn region_capacitances(&self) -> Vec<f64> {
-        use std::cmp::Reverse;
-        use std::collections::BinaryHeap;
-        #[derive(PartialEq)]
-        struct D(f64);
-        impl Eq for D {}
-        impl PartialOrd for D {
-            fn partial_cmp(&self, o: &Self) -> Option<std::cmp::Ordering> {
-                Some(self.cmp(o))
-            }
-        }
-        impl Ord for D {
-            fn cmp(&self, o: &Self) -> std::cmp::Ordering {
-                self.0.total_cmp(&o.0)
-            }
-        }
+    /// Film coefficient of every terminal (W/(m2 K)).
+    pub fn film_coefficients(&self) -> Vec<f64> {
+        self.terminals.iter().map(|t| t.h_w_per_m2_k).collect()
+    }
+
+    /// Conduction values `K` on the pattern (W/K), constant material.
+    fn conduction_values(&self) -> Vec<f64> {
+        let k_e: Vec<f64> = self
+            .disc
+            .mesh
+            .tet_group
+            .iter()
+            .map(|&g| {
+                self.materials[g as usize]
+                    .conductivity_w_per_m_k
+                    .at(self.reference_temperature_k)
+            })
+            .collect();
+        let mut a = vec![0.0; self.disc.pattern.nnz()];
+        self.disc.add_stiffness(&k_e, &mut a);
+        a
+    }
+
+    /// `A = K + Σ films` and the consistent capacity `M` on the pattern.
+    fn operators(&self, films: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let m = self.disc.mesh;
-        let n = m.nodes.len();
+        let mut a = self.conduction_values();
+        for (t, &h) in self.terminals.iter().zip(films) {
+            if h > 0.0 {
+                self.disc.add_film(t.group, h, &mut a);
+            }
+        }
+        let rc: Vec<f64> = m
+            .tet_group
+            .iter()
+            .map(|&g| {
+                let mat = &self.materials[g as usize];
+                mat.density_kg_per_m3 * mat.specific_heat_j_per_kg_k.at(self.reference_temperature_k)
+            })
+            .collect();
+        let mut mass = vec![0.0; a.len()];
+        self.disc.add_mass(&rc, 1.0, &mut mass);
+        (a, mass)
+    }
+
+    /// The FEM fields of the cluster family: steady unit-step fields with films, their first
+    /// moments, nodal capacitances, film loads and conduction entries (one factorization).
+    pub fn field_data(&self) -> Result<FieldData, ReduceError> {
+        let nt = self.terminals.len();
+        let n = self.disc.mesh.nodes.len();
+        let films = self.film_coefficients();
+        let (a, mass) = self.operators(&films);
+        let mut solver = Solver::new(self.disc.pattern.clone(), self.linear.clone())
+            .map_err(crate::fem::FemError::from)?;
+        let f = solver.factor(&a).map_err(crate::fem::FemError::from)?;
+        let mut film_load = Vec::with_capacity(nt);
+        let mut rhs = vec![0.0; n * nt];
+        for (i, t) in self.terminals.iter().enumerate() {
+            let mut load = vec![0.0; n];
+            self.disc.add_surface_load(t.group, t.h_w_per_m2_k, &mut load);
+            rhs[i * n..(i + 1) * n].copy_from_slice(&load);
+            film_load.push(
+                load.iter()
+                    .enumerate()
+                    .filter(|(_, v)| **v != 0.0)
+                    .map(|(x, &v)| (x as u32, v))
+                    .collect(),
+            );
+        }
+        solver
+            .solve(&f, &mut rhs, nt, None)
+            .map_err(crate::fem::FemError::from)?;
+        let theta: Vec<Vec<f64>> = (0..nt).map(|i| rhs[i * n..(i + 1) * n].to_vec()).collect();
+        let mut mrhs = vec![0.0; n * nt];
+        for i in 0..nt {
+            self.disc
+                .pattern
+                .matvec(&mass, &theta[i], &mut mrhs[i * n..(i + 1) * n]);
+        }
+        solver
+            .solve(&f, &mut mrhs, nt, None)
+            .map_err(crate::fem::FemError::from)?;
+        let moment: Vec<Vec<f64>> = (0..nt).map(|i| mrhs[i * n..(i + 1) * n].to_vec()).collect();
+        let k = self.conduction_values();
         let p = &self.disc.pattern;
-        let mut dist = vec![f64::INFINITY; n];
-        let mut label = vec![usize::MAX; n];
-        let mut heap = BinaryHeap::new();
-        for (t, term) in self.terminals.iter().enumerate() {
-            for &v in &self.disc.nodes_by_group[term.group] {
-                let v = v as usize;
-                if dist[v] > 0.0 || label[v] == usize::MAX {
-                    dist[v] = 0.0;
-                    label[v] = t;
-                    heap.push(Reverse((D(0.0), v)));
+        let mut conduction = Vec::new();
+        for col in 0..n {
+            for q in p.col_ptr[col]..p.col_ptr[col + 1] {
+                let row = p.row_idx[q];
+                if row < col && k[q] != 0.0 {
+                    conduction.push((row as u32, col as u32, k[q]));
                 }
             }
         }
-        while let Some(Reverse((D(d), v))) = heap.pop() {
-            if d > dist[v] {
-                continue;
-            }
-            for k in p.col_ptr[v]..p.col_ptr[v + 1] {
-                let u = p.row_idx[k];
-                let (a, b) = (m.nodes[u], m.nodes[v]);
-                let nd = d + ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
-                if nd < dist[u] {
-                    dist[u] = nd;
-                    label[u] = label[v];
-                    heap.push(Reverse((D(nd), u)));
-                }
-            }
-        }
-        let w = self.node_weights();
-        let mut out = vec![0.0; self.terminals.len()];
-        for (i, &l) in label.iter().enumerate() {
-            if l != usize::MAX {
-                out[l] += w[i];
-            }
-        }
-        out
+        Ok(FieldData {
+            weights: self.node_weights(),
+            theta,
+            moment,
+            film_load,
+            conduction,
+        })
     }
 
     /// Nodal capacity weights (J/K per node): E = w · ΔT.
@@ -318,31 +363,7 @@ impl<'m> Body<'m> {
     /// `(K + H) v = λ M v` reusing one factorization.
     pub fn slowest_time_constant(&self) -> Result<f64, ReduceError> {
         let m = self.disc.mesh;
-        let nnz = self.disc.pattern.nnz();
-        let k_e: Vec<f64> = m
-            .tet_group
-            .iter()
-            .map(|&g| {
-                self.materials[g as usize]
-                    .conductivity_w_per_m_k
-                    .at(self.reference_temperature_k)
-            })
-            .collect();
-        let rc: Vec<f64> = m
-            .tet_group
-            .iter()
-            .map(|&g| {
-                let mat = &self.materials[g as usize];
-                mat.density_kg_per_m3 * mat.specific_heat_j_per_kg_k.at(self.reference_temperature_k)
-            })
-            .collect();
-        let mut a = vec![0.0; nnz];
-        self.disc.add_stiffness(&k_e, &mut a);
-        for t in &self.terminals {
-            self.disc.add_film(t.group, t.h_w_per_m2_k, &mut a);
-        }
-        let mut mass = vec![0.0; nnz];
-        self.disc.add_mass(&rc, 1.0, &mut mass);
+        let (a, mass) = self.operators(&self.film_coefficients());
         let mut solver = Solver::new(self.disc.pattern.clone(), self.linear.clone())
             .map_err(crate::fem::FemError::from)?;
         let f = solver.factor(&a).map_err(crate::fem::FemError::from)?;

@@ -14,13 +14,20 @@
 //!
 //! [step]
 //! amplitude_k = 1.0                       # step of each terminal's fluid temperature
-//! duration_s = 3000                       # or omit for 6 x the slowest time constant
+//! duration_s = 3000                       # or omit for 8 x the slowest time constant
 //! steps_per_stretch = 30                  # 5 graded stretches, one factorization each
 //!
 //! [network]
-//! internal_nodes = "auto"                 # or a number
-//! max_internal_nodes = 3
+//! internal_nodes = "auto"                 # "auto": cluster family (nodes grouped from the FEM
+//!                                         # fields, see reduce::cluster); a number: the paper's
+//!                                         # topology, one contact node per terminal plus that
+//!                                         # many fully linked internal nodes
+//! nodes = "auto"                          # cluster family: node count, or "auto" (2N, 3N, ...)
+//! max_nodes = 60                          # cluster family: largest count tried
+//! max_internal_nodes = 3                  # paper topology: largest count tried
 //! target_error = 0.02                     # PHYSICS.md 7.2 metric, every terminal
+//! coupling_floor = 1e-3                   # judged error: denominators floored at this
+//!                                         # fraction of the input's largest response
 //!
 //! [[operating_states]]                    # effective mass of one lump per state (PHYSICS.md 7.3)
 //! name = "static"
@@ -92,7 +99,10 @@ enum NodeCount {
 struct RawNetwork {
     internal_nodes: Option<NodeCount>,
     max_internal_nodes: Option<usize>,
+    nodes: Option<NodeCount>,
+    max_nodes: Option<usize>,
     target_error: Option<f64>,
+    coupling_floor: Option<f64>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -440,6 +450,32 @@ impl ReduceSpec {
         }
         if let Some(m) = self.raw.network.max_internal_nodes {
             fit.max_internal_nodes = m;
+        }
+        match &self.raw.network.nodes {
+            None => {}
+            Some(NodeCount::Number(n)) if *n >= 1 => fit.nodes = Some(*n),
+            Some(NodeCount::Text(t)) if t == "auto" => {}
+            Some(NodeCount::Number(n)) => {
+                return Err(err("network.nodes", format!("must be >= 1, got {n}")));
+            }
+            Some(NodeCount::Text(t)) => {
+                return Err(err("network.nodes", format!("'{t}' is not a number or \"auto\"")));
+            }
+        }
+        if let Some(m) = self.raw.network.max_nodes {
+            if m < 1 {
+                return Err(err("network.max_nodes", format!("must be >= 1, got {m}")));
+            }
+            fit.max_nodes = m;
+        }
+        if let Some(f) = self.raw.network.coupling_floor {
+            if !(0.0..0.1).contains(&f) {
+                return Err(err(
+                    "network.coupling_floor",
+                    format!("must be in [0, 0.1), got {f}"),
+                ));
+            }
+            fit.coupling_floor = f;
         }
         if let Some(t) = self.raw.network.target_error {
             if !(t > 0.0 && t < 1.0) {
