@@ -108,6 +108,79 @@ pub fn levenberg_marquardt<E, F>(mut f: F, x0: &[f64], m: usize, opts: &LmOption
 where
     F: FnMut(&[f64], &mut [f64]) -> Result<(), E>,
 {
+    let step = opts.difference_step;
+    let mut rp = vec![0.0; m];
+    // The Jacobian and the trial points share `f`: route both through one cell.
+    let f = std::cell::RefCell::new(&mut f);
+    lm_core(
+        |x: &[f64], r: &mut [f64]| (f.borrow_mut())(x, r),
+        |x: &[f64], r: &[f64], jac: &mut Mat<f64>| {
+            forward_jacobian(&mut *f.borrow_mut(), x, r, &mut rp, jac, step)
+        },
+        x0,
+        m,
+        opts,
+    )
+}
+
+/// As [`levenberg_marquardt`], with the Jacobian's columns evaluated on `threads` threads
+/// (`f` must then be shareable between threads).
+pub fn levenberg_marquardt_parallel<E, F>(
+    f: F,
+    x0: &[f64],
+    m: usize,
+    opts: &LmOptions,
+    threads: usize,
+) -> Result<LmResult, E>
+where
+    F: Fn(&[f64], &mut [f64]) -> Result<(), E> + Sync,
+    E: Send,
+{
+    let step = opts.difference_step;
+    let threads = threads.max(1);
+    let jac_fn = |x: &[f64], r: &[f64], jac: &mut Mat<f64>| -> Result<usize, E> {
+        let n = x.len();
+        let cols: Vec<Result<Vec<(usize, Vec<f64>)>, E>> = std::thread::scope(|s| {
+            let handles: Vec<_> = (0..threads)
+                .map(|t| {
+                    let f = &f;
+                    s.spawn(move || {
+                        let mut out = Vec::new();
+                        let mut xp = x.to_vec();
+                        let mut rp = vec![0.0; r.len()];
+                        for j in (t..n).step_by(threads) {
+                            let h = step * x[j].abs().max(1e-3);
+                            xp[j] = x[j] + h;
+                            f(&xp, &mut rp)?;
+                            xp[j] = x[j];
+                            out.push((j, rp.iter().zip(r).map(|(a, b)| (a - b) / h).collect()));
+                        }
+                        Ok(out)
+                    })
+                })
+                .collect();
+            handles
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|p| std::panic::resume_unwind(p)))
+                .collect()
+        });
+        for c in cols {
+            for (j, col) in c? {
+                for (i, v) in col.into_iter().enumerate() {
+                    jac[(i, j)] = v;
+                }
+            }
+        }
+        Ok(n)
+    };
+    lm_core(&f, jac_fn, x0, m, opts)
+}
+
+fn lm_core<E, F, J>(mut f: F, mut jacobian: J, x0: &[f64], m: usize, opts: &LmOptions) -> Result<LmResult, E>
+where
+    F: FnMut(&[f64], &mut [f64]) -> Result<(), E>,
+    J: FnMut(&[f64], &[f64], &mut Mat<f64>) -> Result<usize, E>,
+{
     let n = x0.len();
     let mut x = x0.to_vec();
     let mut r = vec![0.0; m];
@@ -125,7 +198,7 @@ where
     while iterations < opts.max_iterations {
         iterations += 1;
         if need_jacobian {
-            evaluations += forward_jacobian(&mut f, &x, &r, &mut rp, &mut jac, opts.difference_step)?;
+            evaluations += jacobian(&x, &r, &mut jac)?;
             need_jacobian = false;
         }
         let jtj = jac.transpose() * &jac;
@@ -206,7 +279,7 @@ where
         }
     }
     if need_jacobian {
-        evaluations += forward_jacobian(&mut f, &x, &r, &mut rp, &mut jac, opts.difference_step)?;
+        evaluations += jacobian(&x, &r, &mut jac)?;
     }
     Ok(LmResult {
         x,

@@ -27,6 +27,12 @@
 //! mesh = "meshes/manifold.msh"
 //! spec = "examples/solve/manifold_steady.toml"
 //! levels = 1
+//!
+//! [[steps]]
+//! name = "manifold-reduce"
+//! kind = "reduce"                     # `lumpkit reduce`: lump file <name>.lump.toml, plots,
+//! mesh = "meshes/manifold.msh"        # report; the step fails when the fit misses its target
+//! spec = "meshes/manifold.toml"       # (default: the mesh's .toml beside it)
 //! ```
 //!
 //! Relative paths in a pipeline file are relative to the working directory (run it from the
@@ -325,7 +331,7 @@ pub struct Expect {
 pub struct StepConfig {
     /// Name (used for output files).
     pub name: String,
-    /// mesh | solve | convergence
+    /// mesh | solve | convergence | reduce
     pub kind: String,
     /// Mesh file.
     pub mesh: PathBuf,
@@ -376,13 +382,17 @@ impl PipelineConfig {
                 message: format!("steps[{i}] ('{}'): {m}", s.name),
             };
             match s.kind.as_str() {
-                "mesh" => {}
+                "mesh" | "reduce" => {}
                 "solve" | "convergence" => {
                     if s.spec.is_none() {
                         return Err(bad(format!("kind = \"{}\" needs spec = \"FILE\"", s.kind)));
                     }
                 }
-                k => return Err(bad(format!("unknown kind '{k}' (mesh, solve, convergence)"))),
+                k => {
+                    return Err(bad(format!(
+                        "unknown kind '{k}' (mesh, solve, convergence, reduce)"
+                    )))
+                }
             }
             for e in &s.expect {
                 if !(e.tolerance_relative > 0.0) {
@@ -655,6 +665,45 @@ pub fn run(
                 }
                 let _ = writeln!(md, "\nRichardson estimates use each group's observed order when three levels ran (else order 2, P1 FEM on smooth fields; h halves per level); the spread is the difference between the observed-order and order-2 estimates. Largest last-level change: {:.3e}.\n", study.groups.iter().map(|g| g.change_relative).fold(0.0, f64::max));
                 steps_json.push(json!({"name": step.name, "kind": "convergence", "study": study}));
+            }
+            "reduce" => {
+                let spec_path = step
+                    .spec
+                    .clone()
+                    .unwrap_or_else(|| step.mesh.with_extension("toml"));
+                let spec = crate::reduce::spec::ReduceSpec::read(&spec_path, lib.clone())
+                    .map_err(|e| serr(e.to_string()))?;
+                let unit = step
+                    .length_unit
+                    .clone()
+                    .or_else(|| spec.length_unit().map(String::from))
+                    .unwrap_or_else(|| "m".into());
+                let scale = units::length_unit_scale(&unit).map_err(|e| serr(e.to_string()))?;
+                let m = mesh::read_gmsh(&step.mesh, scale).map_err(|e| serr(e.to_string()))?;
+                let red = crate::reduce::reduce(&m, &spec, progress).map_err(|e| serr(e.to_string()))?;
+                let r = &red.result;
+                log(&crate::reduce::report::summary(r));
+                let target = spec.bind(&m).map_err(|e| serr(e.to_string()))?.fit.target_error;
+                let lump = out.join(format!("{}.lump.toml", step.name));
+                red.lump
+                    .write(&lump)
+                    .map_err(|e| serr(format!("{}: {e}", lump.display())))?;
+                files.push(lump.clone());
+                files.extend(
+                    crate::reduce::report::write_plots(r, &out, &step.name)
+                        .map_err(|e| serr(e.to_string()))?,
+                );
+                let _ = writeln!(md, "Lump file `{}`.\n", lump.display());
+                let _ = writeln!(md, "{}", crate::reduce::report::markdown(r, &step.name));
+                steps_json.push(json!({"name": step.name, "kind": "reduce", "result": r, "lump_file": lump}));
+                if !(r.max_error_fitted_floored <= target && r.max_error_held_out_floored <= target) {
+                    return Err(serr(format!(
+                        "the lumped network misses its target {:.2} %: worst fitted {:.2} %, held out {:.2} % (judged)",
+                        100.0 * target,
+                        100.0 * r.max_error_fitted_floored,
+                        100.0 * r.max_error_held_out_floored
+                    )));
+                }
             }
             _ => unreachable!("validated in PipelineConfig::read"),
         }

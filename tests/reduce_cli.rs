@@ -24,6 +24,11 @@ fn bad_specs_name_the_file_and_field() {
         ("tests/data/reduce/unknown_group.toml", "no_such_group"),
         ("tests/data/reduce/negative_h.toml", "must be > 0, got -3"),
         ("tests/data/reduce/unknown_material.toml", "unobtainium"),
+        ("tests/data/reduce/bad_node_count.toml", "network.nodes"),
+        (
+            "tests/data/reduce/bad_coupling_floor.toml",
+            "must be in [0, 0.1), got 0.5",
+        ),
     ] {
         let (code, _, err) = reduce(&[MESH, "--spec", spec]);
         assert_ne!(code, 0, "{spec}");
@@ -122,4 +127,29 @@ fn lump_file_round_trips() {
         .all(|x| x.role == "passage"));
     assert_eq!(f.provenance.mesh_hash, v["mesh_hash"].as_str().unwrap());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Acceptance of issue 3 on the shipped actuator: static and moving effective masses over the
+/// paper's ramp (60 F to 250 F over 8 minutes), each with its fit's lag error, and a network
+/// that meets its target by the judged metric (the two mounts' mutual coupling, 4e-6 of the main
+/// response, is reported by the strict metric but judged against the coupling floor).
+#[test]
+fn actuator_gives_its_effective_masses() {
+    let (code, json, err) = reduce(&["meshes/actuator.msh", "--json"]);
+    assert_eq!(code, 0, "{err}");
+    let v: serde_json::Value = serde_json::from_str(&json).unwrap();
+    let em = v["effective_mass"].as_array().unwrap();
+    let names: Vec<&str> = em.iter().map(|e| e["state"].as_str().unwrap()).collect();
+    assert_eq!(names, ["static", "moving"]);
+    for e in em {
+        let f = e["fraction"].as_f64().unwrap();
+        assert!(f > 0.0 && f <= 1.0, "{f}");
+        assert_eq!(e["window_s"].as_f64().unwrap(), 480.0);
+        let lag = e["lag_error_relative"].as_f64().unwrap();
+        assert!(lag.is_finite() && lag < 0.05, "{lag}");
+    }
+    // Moving adds the cylinder flow path: more of the body takes part (paper: 10 % -> 25 %).
+    assert!(em[1]["fraction"].as_f64().unwrap() > em[0]["fraction"].as_f64().unwrap());
+    assert!(v["max_error_fitted_floored"].as_f64().unwrap() <= 0.02);
+    assert!(v["max_error_held_out_floored"].as_f64().unwrap() <= 0.02);
 }

@@ -25,6 +25,9 @@ pub struct Pattern {
     pub col_ptr: Vec<usize>,
     /// Row indices.
     pub row_idx: Vec<usize>,
+    /// Node coordinates (m), when the pattern comes from a mesh: they allow the geometric
+    /// nested-dissection ordering of the factor.
+    pub coordinates: Option<Arc<Vec<[f64; 3]>>>,
     symbolic: std::sync::OnceLock<Arc<SymbolicCholesky<usize>>>,
 }
 
@@ -35,8 +38,14 @@ impl Pattern {
             n,
             col_ptr,
             row_idx,
+            coordinates: None,
             symbolic: std::sync::OnceLock::new(),
         }
+    }
+    /// The same pattern with node coordinates (m).
+    pub fn with_coordinates(mut self, coordinates: Vec<[f64; 3]>) -> Self {
+        self.coordinates = Some(Arc::new(coordinates));
+        self
     }
     /// Position of entry (row, col) in the value array.
     #[inline]
@@ -65,6 +74,22 @@ impl Pattern {
     }
 }
 
+/// Fill-reducing ordering of the sparse Cholesky factor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Ordering {
+    /// Nested dissection on meshes of at least `NESTED_DISSECTION_MIN_NODES` nodes, else AMD.
+    #[default]
+    Auto,
+    /// Approximate minimum degree (faer).
+    Amd,
+    /// Geometric nested dissection (needs node coordinates on the pattern).
+    NestedDissection,
+}
+
+/// Size from which `Ordering::Auto` uses nested dissection.
+pub const NESTED_DISSECTION_MIN_NODES: usize = 20_000;
+
 /// Which linear solver to use.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -91,6 +116,9 @@ pub struct LinearSettings {
     pub cg_relative_tolerance: f64,
     /// Iteration limit of CG.
     pub cg_max_iterations: usize,
+    /// Fill-reducing ordering of the direct factor. The symbolic factorization is cached on
+    /// the pattern, so the first direct solver on a pattern fixes it for all later ones.
+    pub ordering: Ordering,
 }
 
 impl Default for LinearSettings {
@@ -101,6 +129,7 @@ impl Default for LinearSettings {
             direct_fill_limit: 60.0,
             cg_relative_tolerance: 1e-12,
             cg_max_iterations: 2000,
+            ordering: Ordering::Auto,
         }
     }
 }
@@ -232,12 +261,32 @@ impl Solver {
         let t = std::time::Instant::now();
         let p = &self.pattern;
         let a = SymbolicSparseColMatRef::new_checked(p.n, p.n, &p.col_ptr, None, &p.row_idx);
-        let sym = factorize_symbolic_cholesky(
-            a,
-            Side::Lower,
-            SymmetricOrdering::Amd,
-            CholeskySymbolicParams::default(),
-        )
+        let nd = match (&p.coordinates, self.settings.ordering) {
+            (Some(c), Ordering::NestedDissection) => Some(c),
+            (Some(c), Ordering::Auto) if p.n >= NESTED_DISSECTION_MIN_NODES => Some(c),
+            _ => None,
+        };
+        let sym = if let Some(c) = nd {
+            let fwd = super::ordering::nested_dissection(c, &p.col_ptr, &p.row_idx);
+            let mut inv = vec![0usize; p.n];
+            for (k, &v) in fwd.iter().enumerate() {
+                inv[v] = k;
+            }
+            let perm = faer::perm::PermRef::new_checked(&fwd, &inv, p.n);
+            factorize_symbolic_cholesky(
+                a,
+                Side::Lower,
+                SymmetricOrdering::Custom(perm),
+                CholeskySymbolicParams::default(),
+            )
+        } else {
+            factorize_symbolic_cholesky(
+                a,
+                Side::Lower,
+                SymmetricOrdering::Amd,
+                CholeskySymbolicParams::default(),
+            )
+        }
         .map_err(|e| LinearError::Factorization(format!("{e:?}")))?;
         self.stats.factor_nnz = sym.len_val();
         let sym = Arc::new(sym);

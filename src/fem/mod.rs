@@ -21,6 +21,7 @@
 
 pub mod amg;
 pub mod linsolve;
+pub mod ordering;
 mod solve;
 
 pub use linsolve::{LinearSettings, LinearSolverChoice, Pattern, SolverStats};
@@ -460,7 +461,7 @@ pub fn build_pattern(mesh: &Mesh) -> Pattern {
         }
         col_ptr.push(row_idx.len());
     }
-    Pattern::new(n, col_ptr, row_idx)
+    Pattern::new(n, col_ptr, row_idx).with_coordinates(mesh.nodes.clone())
 }
 
 #[cfg(test)]

@@ -18,7 +18,7 @@
 
 use super::network::{Input, Network};
 use super::ReduceError;
-use crate::optim::{levenberg_marquardt, nnls, LmOptions};
+use crate::optim::{levenberg_marquardt_parallel, nnls, LmOptions};
 use faer::Mat;
 
 /// FEM reference data for the fit.
@@ -76,7 +76,7 @@ impl Default for FitOptions {
             steady_weight: 1.0,
             nodes: None,
             max_nodes: 60,
-            max_iterations: 600,
+            max_iterations: 400,
             coupling_floor: 1e-3,
         }
     }
@@ -255,8 +255,28 @@ impl Problem<'_> {
         let mut r = 0;
         let mut times = self.data.times.clone();
         times.push(1e30); // equilibrium
+                          // Single steps at t = 0 (the fitted inputs) share one table of exponentials.
+        let steps: Option<Vec<(usize, f64)>> = self
+            .data
+            .inputs
+            .iter()
+            .map(|inp| {
+                let on: Vec<usize> = (0..nt).filter(|&m| !inp.per_terminal[m].is_empty()).collect();
+                match (on.as_slice(), on.first().map(|&m| inp.per_terminal[m].as_slice())) {
+                    ([m], Some([(t0, a)])) if *t0 == 0.0 => Some((*m, *a)),
+                    _ => None,
+                }
+            })
+            .collect();
+        let table = steps.as_ref().map(|_| net.unit_step_responses(&modes, &times));
         for (i, input) in self.data.inputs.iter().enumerate() {
-            let e = net.absorbed(&modes, input, &times);
+            let e = match (&steps, &table) {
+                (Some(st), Some(tb)) => {
+                    let (j, a) = st[i];
+                    tb[j].iter().map(|v| v.iter().map(|x| a * x).collect()).collect()
+                }
+                _ => net.absorbed(&modes, input, &times),
+            };
             for m in 0..nt {
                 let s = self.scales[i][m];
                 for (k, v) in e[m].iter().enumerate() {
@@ -435,14 +455,16 @@ pub fn refine(
     let m = prob.residual_count();
     let lm_opts = LmOptions {
         max_iterations: opts.max_iterations,
-        cost_tolerance: 1e-10,
+        cost_tolerance: 1e-7,
         ..Default::default()
     };
-    let r = levenberg_marquardt(
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let r = levenberg_marquardt_parallel(
         |x: &[f64], out: &mut [f64]| prob.residuals(x, out),
         &p0,
         m,
         &lm_opts,
+        threads,
     )?;
     let k = layout.nodes
         - layout

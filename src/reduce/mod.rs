@@ -118,6 +118,14 @@ pub struct ReduceStats {
     pub total_s: f64,
     /// Numeric factorizations in the step-response transient.
     pub transient_numeric_factorizations: usize,
+    /// FEM fields of the cluster family (s).
+    pub field_data_s: f64,
+    /// Numeric factorizations of the whole reduction.
+    pub numeric_factorizations: usize,
+    /// FEM nodes and tets.
+    pub fem_nodes: usize,
+    /// Tetrahedra.
+    pub fem_tets: usize,
 }
 
 /// Everything `lumpkit reduce --json` prints.
@@ -232,6 +240,7 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
             .collect(),
         linear: Default::default(),
         reference_temperature_k: bound.reference_temperature_k,
+        numeric_factorizations: Default::default(),
     };
     for t in &bound.terminals {
         if body.disc.group_area_m2[t.group] <= 0.0 {
@@ -299,7 +308,62 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
     inputs.extend(held_out.iter().cloned());
     let films: Vec<f64> = body.terminals.iter().map(|t| t.h_w_per_m2_k).collect();
     let tt = Instant::now();
-    let tr = body.transient(&inputs, &films, &steady.fluid, &stretches, progress)?;
+    // The body is linear (constant properties), so an input that is a sum of the unit steps
+    // (the all-passages step) is that sum of their responses: it is not run again.
+    let superposed: Vec<Option<Vec<(usize, f64)>>> = inputs
+        .iter()
+        .enumerate()
+        .map(|(c, inp)| {
+            if c < n_fit {
+                return None;
+            }
+            let mut w = Vec::new();
+            for (m, p) in inp.per_terminal.iter().enumerate() {
+                match p.as_slice() {
+                    [] => {}
+                    [(t0, a)] if *t0 == 0.0 => w.push((m, a / amp)),
+                    _ => return None,
+                }
+            }
+            Some(w)
+        })
+        .collect();
+    let run: Vec<Input> = inputs
+        .iter()
+        .zip(&superposed)
+        .filter(|(_, s)| s.is_none())
+        .map(|(i, _)| i.clone())
+        .collect();
+    let mut tr = body.transient(&run, &films, &steady.fluid, &stretches, progress)?;
+    {
+        let (mut absorbed, mut tail) = (Vec::new(), Vec::new());
+        let mut k = 0;
+        for s in &superposed {
+            match s {
+                None => {
+                    absorbed.push(tr.absorbed_j[k].clone());
+                    tail.push(tr.tail_j[k].clone());
+                    k += 1;
+                }
+                Some(w) => {
+                    let mut a = vec![vec![0.0; tr.time_s.len()]; nt];
+                    let mut t = vec![0.0; nt];
+                    for &(i, wi) in w {
+                        for m in 0..nt {
+                            for (x, y) in a[m].iter_mut().zip(&tr.absorbed_j[i][m]) {
+                                *x += wi * y;
+                            }
+                            t[m] += wi * tr.tail_j[i][m];
+                        }
+                    }
+                    absorbed.push(a);
+                    tail.push(t);
+                }
+            }
+        }
+        tr.absorbed_j = absorbed;
+        tr.tail_j = tail;
+    }
     stats.transient_s = tt.elapsed().as_secs_f64();
     stats.transient_numeric_factorizations = tr.numeric_factorizations;
     let grid = metric_grid(t_end);
@@ -368,10 +432,12 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
     let outcome = if bound.fit.internal_nodes.is_some() {
         fit::fit_network(&data, &bound.fit)?
     } else {
+        let tfd = Instant::now();
         let fields = body.field_data()?;
+        stats.field_data_s = tfd.elapsed().as_secs_f64();
         cluster::fit_clusters(&data, &fields, &bound.fit)?
     };
-    stats.fit_s = tf.elapsed().as_secs_f64();
+    stats.fit_s = tf.elapsed().as_secs_f64() - stats.field_data_s;
     let net = outcome.network.clone();
     let modes = net.modes().map_err(|e| ReduceError::Fit(e.to_string()))?;
     let node_names = node_names(&net, &names);
@@ -469,6 +535,9 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
     }
     stats.effective_mass_s = te.elapsed().as_secs_f64();
     stats.total_s = t_start.elapsed().as_secs_f64();
+    stats.numeric_factorizations = body.numeric_factorizations.get();
+    stats.fem_nodes = mesh.nodes.len();
+    stats.fem_tets = mesh.tets.len();
     let nodes: Vec<NodeOut> = (0..net.nodes())
         .map(|n| {
             let terminal = net.primary_terminal(n);

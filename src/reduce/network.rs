@@ -237,6 +237,40 @@ impl Network {
         out
     }
 
+    /// Absorbed heat of unit steps at t = 0 of every terminal, `[stepped i][terminal m][time]`
+    /// (J per K): `Ef_mi − Σ_q P_qm P_qi e^{−t/μ_q}` with one exponential per mode and time.
+    pub fn unit_step_responses(&self, modes: &Modes, times: &[f64]) -> Vec<Vec<Vec<f64>>> {
+        let nt = self.n_terminals;
+        let nq = modes.time_constant_s.len();
+        let mut out = vec![vec![vec![0.0; times.len()]; nt]; nt];
+        let mut wp = vec![0.0; nq * nt];
+        for (k, &t) in times.iter().enumerate() {
+            for q in 0..nq {
+                let mu = modes.time_constant_s[q];
+                let decay = if mu > 0.0 && t > 0.0 {
+                    (-t / mu).exp()
+                } else if t <= 0.0 {
+                    1.0
+                } else {
+                    0.0
+                };
+                for i in 0..nt {
+                    wp[q * nt + i] = decay * modes.p[(q, i)];
+                }
+            }
+            for i in 0..nt {
+                for m in 0..nt {
+                    let mut s = modes.first_moment[(m, i)];
+                    for q in 0..nq {
+                        s -= modes.p[(q, m)] * wp[q * nt + i];
+                    }
+                    out[i][m][k] = s;
+                }
+            }
+        }
+        out
+    }
+
     /// Absorbed heat at equilibrium for unit steps, `E_mi(∞) = Σ_n C_n X_nm X_ni`, as a
     /// matrix linear in the capacitances: returns, per node n, the N x N contribution per J/K.
     pub fn first_moment_basis(&self) -> Result<Vec<Vec<Vec<f64>>>, linalg::LinalgError> {

@@ -37,6 +37,8 @@ pub struct Body<'m> {
     pub linear: LinearSettings,
     /// Reference temperature (K): the uniform initial state.
     pub reference_temperature_k: f64,
+    /// Numeric factorizations so far (every solve of the reduction counts here).
+    pub numeric_factorizations: std::cell::Cell<usize>,
 }
 
 /// Steady results.
@@ -75,6 +77,11 @@ pub struct Transient {
 }
 
 impl<'m> Body<'m> {
+    fn count(&self, n: usize) {
+        self.numeric_factorizations
+            .set(self.numeric_factorizations.get() + n);
+    }
+
     fn problem(&self, cases: Vec<LoadCase>) -> Problem<'m> {
         Problem {
             mesh: self.disc.mesh,
@@ -191,6 +198,7 @@ impl<'m> Body<'m> {
         let mut solver = Solver::new(self.disc.pattern.clone(), self.linear.clone())
             .map_err(crate::fem::FemError::from)?;
         let f = solver.factor(&a).map_err(crate::fem::FemError::from)?;
+        self.count(1);
         let mut film_load = Vec::with_capacity(nt);
         let mut rhs = vec![0.0; n * nt];
         for (i, t) in self.terminals.iter().enumerate() {
@@ -276,6 +284,7 @@ impl<'m> Body<'m> {
             ..Default::default()
         };
         let r = solve_steady_on(&self.disc, &self.problem(cases), &opts)?;
+        self.count(r.stats.numeric_factorizations);
         let w = self.node_weights();
         for (c, &i) in active.iter().enumerate() {
             for &m in &active {
@@ -314,6 +323,7 @@ impl<'m> Body<'m> {
             });
         }
         let rb = solve_steady_on(&self.disc, &self.problem(wall_cases), &opts)?;
+        self.count(rb.stats.numeric_factorizations);
         residual = residual.max(rb.energy_residual_relative);
         let wall = (0..nt)
             .map(|m| {
@@ -351,6 +361,7 @@ impl<'m> Body<'m> {
                     }]),
                     &opts,
                 )?;
+                self.count(r.stats.numeric_factorizations);
                 let q = r.heat_flow_w[0][self.terminals[i].group];
                 g[i][j] = q;
                 g[j][i] = q;
@@ -367,6 +378,7 @@ impl<'m> Body<'m> {
         let mut solver = Solver::new(self.disc.pattern.clone(), self.linear.clone())
             .map_err(crate::fem::FemError::from)?;
         let f = solver.factor(&a).map_err(crate::fem::FemError::from)?;
+        self.count(1);
         let n = m.nodes.len();
         let mut v = vec![1.0; n];
         let mut lambda = 0.0;
@@ -423,6 +435,7 @@ impl<'m> Body<'m> {
             ..Default::default()
         };
         let r = solve_transient_on(&self.disc, &self.problem(cases), &opts, progress)?;
+        self.count(r.stats.numeric_factorizations);
         let nsteps = r.time_s.len() - 1;
         let mut absorbed = vec![vec![vec![0.0; nsteps + 1]; nt]; inputs.len()];
         let mut tails = vec![vec![0.0; nt]; inputs.len()];
