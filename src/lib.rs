@@ -8,6 +8,8 @@
 //! - [`materials`]: solid properties, constants or tables in temperature ([`materials::Library`]).
 //! - [`fem`]: P1 heat conduction, steady and transient, with heat flow per surface group
 //!   ([`fem::Problem`], [`fem::solve_steady`], [`fem::solve_transient`]).
+//! - [`fit`]: `lumpkit fit`, lumped parameters from CSV transients (case-drain law, single-lump
+//!   effective mass and tie, cooler regression) with 95 % intervals.
 //! - [`spec`]: the TOML specification of a `lumpkit solve` case.
 //! - [`pipeline`]: the `lumpkit pipeline` job: its steps, results and report.
 //! - [`units`]: unit parsing at the edges (SI inside).
@@ -22,6 +24,7 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod fem;
+pub mod fit;
 pub mod io;
 pub mod linalg;
 pub mod lumpfile;

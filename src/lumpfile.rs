@@ -40,7 +40,28 @@
 //! window_s = 480.0
 //!
 //! [provenance]                               # mesh hash, spec, lumpkit version, fit errors
+//!
+//! [case_drain]                               # optional: a pump's case-drain law (lumpkit fit
+//! exponent = 4.4                             # case-drain): Q_cd = Q_ref (T/T_ref)^n
+//! exponent_ci95 = [4.33, 4.47]               #   x (1 + k_Q Q_d/Q_d,max), T absolute
+//! reference_temperature_k = 288.7
+//! reference_flow_m3_per_s = 1.58e-5
+//! discharge_flow_coefficient = 0.3           # k_Q (0: no discharge dependence)
+//! max_discharge_flow_m3_per_s = 1.58e-3      # Q_d,max
+//! loss_heat_share = 0.77                     # optional: share of loss heat to the case drain
+//!
+//! [cooler]                                   # optional: cooler conductance (lumpkit fit cooler)
+//! a_w_per_k = 34.1                           # k = a dp_fan/dp_ref + b Q/Q_ref
+//! b_w_per_k = 96.9
+//! pressure_reference_pa = 1.5e6
+//! flow_reference_m3_per_s = 5.54e-4
 //! ```
+//!
+//! `lumpkit fit` writes **fragments** ([`LumpFragment`]): the same schema id and the same
+//! section types (`[case_drain]`, `[cooler]`, `[[effective_mass]]` for a single-lump mass and
+//! tie), with a `fragment` kind and a `[fit_provenance]` block instead of the mesh-based
+//! `[component]`/`[provenance]`. The simulator reads a fragment on its own or merges it into a
+//! component's lump file ([`LumpFile::merge`]).
 
 use crate::materials::Property;
 pub use crate::reduce::conductance::Link;
@@ -174,6 +195,190 @@ pub struct LumpFile {
     pub effective_mass: Vec<EffectiveMass>,
     /// Provenance.
     pub provenance: Provenance,
+    /// A pump's case-drain law (optional; from `lumpkit fit case-drain`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub case_drain: Option<CaseDrainLaw>,
+    /// A cooler's conductance law (optional; from `lumpkit fit cooler`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cooler: Option<CoolerLaw>,
+}
+
+/// A pump's case-drain law: `Q_cd = Q_ref (T/T_ref)^n (1 + k_Q Q_d/Q_d,max)`, T absolute
+/// (PHYSICS.md 6.4 item 5, 7.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CaseDrainLaw {
+    /// n.
+    pub exponent: f64,
+    /// 95 % interval of n.
+    pub exponent_ci95: [f64; 2],
+    /// T_ref (K).
+    pub reference_temperature_k: f64,
+    /// Q_ref (m³/s) at T_ref and zero discharge.
+    pub reference_flow_m3_per_s: f64,
+    /// k_Q (≥ 0; 0 when the law has no discharge dependence).
+    pub discharge_flow_coefficient: f64,
+    /// Q_d,max (m³/s); absent when k_Q = 0 by construction.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_discharge_flow_m3_per_s: Option<f64>,
+    /// Share of the pump's loss heat carried by the case drain.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loss_heat_share: Option<f64>,
+}
+
+impl CaseDrainLaw {
+    /// Q_cd (m³/s) at absolute temperature `t_k` and discharge flow `q_d`.
+    pub fn flow(&self, t_k: f64, q_d: f64) -> f64 {
+        let g = match self.max_discharge_flow_m3_per_s {
+            Some(qm) if qm > 0.0 => 1.0 + self.discharge_flow_coefficient * q_d / qm,
+            _ => 1.0,
+        };
+        self.reference_flow_m3_per_s * (t_k / self.reference_temperature_k).powf(self.exponent) * g
+    }
+}
+
+/// A cooler's conductance: `k = a Δp_fan/Δp_ref + b Q/Q_ref` (W/K) ([E Eq 26], PHYSICS.md 4.4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CoolerLaw {
+    /// a (W/K).
+    pub a_w_per_k: f64,
+    /// 95 % interval of a.
+    pub a_w_per_k_ci95: [f64; 2],
+    /// b (W/K).
+    pub b_w_per_k: f64,
+    /// 95 % interval of b.
+    pub b_w_per_k_ci95: [f64; 2],
+    /// Δp_ref (Pa).
+    pub pressure_reference_pa: f64,
+    /// Q_ref (m³/s).
+    pub flow_reference_m3_per_s: f64,
+}
+
+/// Where a fitted fragment came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FitProvenance {
+    /// lumpkit version.
+    pub lumpkit_version: String,
+    /// The fit (`case-drain`, `thermal-mass`, `cooler`).
+    pub fit: String,
+    /// Data file.
+    pub data: String,
+    /// Comment lines of the data file (e.g. its "synthetic" label).
+    #[serde(default)]
+    pub data_comments: Vec<String>,
+    /// Rows used.
+    pub points: usize,
+    /// R².
+    pub r2: f64,
+    /// RMSE, in `rmse_unit`.
+    pub rmse: f64,
+    /// Unit of the RMSE.
+    pub rmse_unit: String,
+    /// Residuals passed the independence checks.
+    pub residual_check_passed: bool,
+    /// Warnings of the fit.
+    #[serde(default)]
+    pub warnings: Vec<String>,
+}
+
+/// A fragment of a lump file written by `lumpkit fit`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LumpFragment {
+    /// Schema id ([`SCHEMA`]).
+    pub schema: String,
+    /// `case-drain`, `thermal-mass` or `cooler`.
+    pub fragment: String,
+    /// Single-lump masses (thermal-mass).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub effective_mass: Vec<EffectiveMass>,
+    /// Case-drain law.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub case_drain: Option<CaseDrainLaw>,
+    /// Cooler law.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cooler: Option<CoolerLaw>,
+    /// Provenance.
+    pub fit_provenance: FitProvenance,
+}
+
+impl LumpFragment {
+    /// Read and validate.
+    pub fn read(path: &Path) -> Result<Self, LumpFileError> {
+        let f: LumpFragment = crate::io::read_toml(path)?;
+        f.validate(path)?;
+        Ok(f)
+    }
+
+    /// Check the schema and the signs.
+    pub fn validate(&self, path: &Path) -> Result<(), LumpFileError> {
+        let bad = |field: &str, why: String| LumpFileError::Field {
+            file: path.into(),
+            field: field.into(),
+            why,
+        };
+        if self.schema != SCHEMA {
+            return Err(bad("schema", format!("'{}' is not {SCHEMA}", self.schema)));
+        }
+        if let Some(c) = &self.case_drain {
+            if !c.exponent.is_finite() {
+                return Err(bad("case_drain.exponent", format!("must be finite, got {}", c.exponent)));
+            }
+            for (f, v) in [
+                ("case_drain.reference_temperature_k", c.reference_temperature_k),
+                ("case_drain.reference_flow_m3_per_s", c.reference_flow_m3_per_s),
+            ] {
+                if !(v > 0.0) {
+                    return Err(bad(f, format!("must be > 0, got {v}")));
+                }
+            }
+            if !(c.discharge_flow_coefficient >= 0.0) {
+                return Err(bad(
+                    "case_drain.discharge_flow_coefficient",
+                    format!("must be >= 0, got {}", c.discharge_flow_coefficient),
+                ));
+            }
+        }
+        if let Some(c) = &self.cooler {
+            for (f, v) in [("cooler.a_w_per_k", c.a_w_per_k), ("cooler.b_w_per_k", c.b_w_per_k)] {
+                if !(v >= 0.0) {
+                    return Err(bad(f, format!("must be >= 0, got {v}")));
+                }
+            }
+            for (f, v) in [
+                ("cooler.pressure_reference_pa", c.pressure_reference_pa),
+                ("cooler.flow_reference_m3_per_s", c.flow_reference_m3_per_s),
+            ] {
+                if !(v > 0.0) {
+                    return Err(bad(f, format!("must be > 0, got {v}")));
+                }
+            }
+        }
+        for (i, e) in self.effective_mass.iter().enumerate() {
+            if !(e.capacitance_j_per_k > 0.0 && e.conductance_w_per_k > 0.0) {
+                return Err(bad(
+                    &format!("effective_mass[{i}]"),
+                    format!(
+                        "capacitance_j_per_k and conductance_w_per_k must be > 0, got {} and {}",
+                        e.capacitance_j_per_k, e.conductance_w_per_k
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Write atomically, with a header saying how to regenerate it.
+    pub fn write(&self, path: &Path, command: &str) -> std::io::Result<()> {
+        let text = toml::to_string(self).map_err(|e| std::io::Error::other(e.to_string()))?;
+        let header = format!(
+            "# lumpkit lump-file fragment ({SCHEMA}, {}); generated by lumpkit {} from {}:\n# do not edit by hand, regenerate with: {command}\n",
+            self.fragment, self.fit_provenance.lumpkit_version, self.fit_provenance.data
+        );
+        crate::io::write_string_atomic(path, &(header + &text))
+    }
 }
 
 /// Errors reading a lump file.
@@ -254,6 +459,23 @@ impl LumpFile {
         Ok(())
     }
 
+    /// Take a fragment's sections into this file: its case-drain and cooler laws replace
+    /// this file's, its effective masses replace those of the same state and add the others.
+    pub fn merge(&mut self, f: &LumpFragment) {
+        if f.case_drain.is_some() {
+            self.case_drain = f.case_drain.clone();
+        }
+        if f.cooler.is_some() {
+            self.cooler = f.cooler.clone();
+        }
+        for e in &f.effective_mass {
+            match self.effective_mass.iter_mut().find(|x| x.state == e.state) {
+                Some(x) => *x = e.clone(),
+                None => self.effective_mass.push(e.clone()),
+            }
+        }
+    }
+
     /// Write atomically.
     pub fn write(&self, path: &Path) -> std::io::Result<()> {
         let text = toml::to_string(self).map_err(|e| std::io::Error::other(e.to_string()))?;
@@ -313,5 +535,7 @@ pub fn from_reduction(r: &ReduceResult, bound: &BoundReduce, spec: &ReduceSpec) 
             max_error_held_out: r.max_error_held_out,
             energy_residual_relative: r.energy_residual_relative,
         },
+        case_drain: None,
+        cooler: None,
     }
 }
