@@ -36,6 +36,198 @@ enum Command {
     Reduce(ReduceArgs),
     /// List the built-in materials library (plus `--materials FILE`).
     Materials(MaterialsArgs),
+    /// Fit lumped parameters to CSV transients from tests, CFD or FEM: a pump's case-drain law,
+    /// a lump's effective thermal mass and tie, a cooler's conductance regression.
+    Fit(FitArgs),
+}
+
+#[derive(Args)]
+struct FitArgs {
+    #[command(subcommand)]
+    kind: FitKind,
+}
+
+#[derive(Subcommand)]
+enum FitKind {
+    /// Case-drain flow vs absolute temperature (and discharge flow): Q_cd = Q_ref (T/T_ref)^n g(Q_d);
+    /// with case/inlet temperatures, power and a fluid, also the loss heat's case-drain share.
+    CaseDrain(CaseDrainArgs),
+    /// Effective thermal mass C and tie UA of a single lump from a step or ramp transient.
+    ThermalMass(ThermalMassArgs),
+    /// Cooler conductance k = a dp_fan/15 bar + b Q/5.54e-4 m3/s (NNLS, no intercept).
+    Cooler(CoolerArgs),
+}
+
+#[derive(Args)]
+struct FitCommon {
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+    /// Write the lump-file fragment (TOML, schema lumpkit-lump-1) the simulator reads.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Folder for plots (data and fit, residuals; PNG and SVG).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct CaseDrainArgs {
+    /// CSV file with a header row, units in brackets (`T_in [degF]`, `Q_cd [gpm]`).
+    data: PathBuf,
+    /// Temperature column (an absolute temperature once converted: K, degR, degC, degF).
+    #[arg(long)]
+    temperature: String,
+    /// Case-drain flow column.
+    #[arg(long)]
+    flow: String,
+    /// Main discharge flow column (g = 1 + k_Q Q_d/Q_d,max; without it g = 1).
+    #[arg(long)]
+    discharge_flow: Option<String>,
+    /// Time column (checked increasing; the plots' x axis).
+    #[arg(long)]
+    time: Option<String>,
+    /// T_ref (e.g. 60degF); default the geometric mean of the data.
+    #[arg(long, allow_hyphen_values = true)]
+    reference_temperature: Option<String>,
+    /// Q_d,max (e.g. 25gpm); default the largest discharge flow in the data.
+    #[arg(long, allow_hyphen_values = true)]
+    max_discharge_flow: Option<String>,
+    /// Case (drain) temperature column, for the loss-heat share.
+    #[arg(long)]
+    case_temperature: Option<String>,
+    /// Pump inlet temperature column, for the loss-heat share.
+    #[arg(long)]
+    inlet_temperature: Option<String>,
+    /// Shaft power column (W, hp, BTU/hr), for the loss-heat share.
+    #[arg(long)]
+    shaft_power: Option<String>,
+    /// Discharge pressure column (psig, bar, ...), for the loss-heat share.
+    #[arg(long)]
+    discharge_pressure: Option<String>,
+    /// Inlet pressure (absolute, e.g. 0psig or 1bar); default one standard atmosphere.
+    #[arg(long, allow_hyphen_values = true)]
+    inlet_pressure: Option<String>,
+    /// Overall pump efficiency (0..1) when shaft power or discharge pressure is missing.
+    #[arg(long, allow_hyphen_values = true)]
+    efficiency: Option<f64>,
+    /// Fluid for rho c_p (hlp32, mil-prf-83282, mil-prf-5606).
+    #[arg(long)]
+    fluid: Option<String>,
+    /// Fluid density (e.g. 845kg/m3), replacing the fluid's.
+    #[arg(long, allow_hyphen_values = true)]
+    density: Option<String>,
+    /// Fluid specific heat (e.g. 2050J/kg/K or 0.49BTU/lb/degF), replacing the fluid's.
+    #[arg(long, allow_hyphen_values = true)]
+    cp: Option<String>,
+    #[command(flatten)]
+    common: FitCommon,
+}
+
+#[derive(Args)]
+struct ThermalMassArgs {
+    /// CSV file with a header row, units in brackets.
+    data: PathBuf,
+    /// Time column.
+    #[arg(long)]
+    time: String,
+    /// Heat column into the body: a rate (W, BTU/hr) or a cumulative energy (J, kJ, BTU).
+    #[arg(long)]
+    heat: Option<String>,
+    /// Metal temperature column (fixes only tau = C/UA).
+    #[arg(long)]
+    metal_temperature: Option<String>,
+    /// Fluid temperature column (piecewise linear between rows).
+    #[arg(long)]
+    fluid_temperature: Option<String>,
+    /// Without a fluid column: the fluid's start temperature (e.g. 60degF).
+    #[arg(long, allow_hyphen_values = true)]
+    ramp_from: Option<String>,
+    /// Without a fluid column: the fluid's end temperature (e.g. 250degF).
+    #[arg(long, allow_hyphen_values = true)]
+    ramp_to: Option<String>,
+    /// Ramp duration (e.g. 480s or 8min); 0 is a step.
+    #[arg(long, default_value = "0", allow_hyphen_values = true)]
+    ramp_duration: String,
+    /// Ramp start, in the data's time.
+    #[arg(long, default_value = "0", allow_hyphen_values = true)]
+    ramp_start: String,
+    /// Body mass (e.g. 94.5lb), for the effective mass fraction.
+    #[arg(long, allow_hyphen_values = true)]
+    mass: Option<String>,
+    /// Body specific heat (e.g. 460J/kg/K or 0.11BTU/lb/degF), for the fraction.
+    #[arg(long, allow_hyphen_values = true)]
+    cp: Option<String>,
+    /// Window from the first row (e.g. 480 or 8min); later rows are ignored. Default: all.
+    #[arg(long, allow_hyphen_values = true)]
+    window_s: Option<String>,
+    /// c_p-off heat column of the same file, subtracted from the heat first.
+    #[arg(long)]
+    cp_off_heat: Option<String>,
+    /// c_p-off heat from another CSV (interpolated in time), subtracted first.
+    #[arg(long)]
+    cp_off_file: Option<PathBuf>,
+    /// Heat column in --cp-off-file (default: the --heat name).
+    #[arg(long)]
+    cp_off_column: Option<String>,
+    /// Time column in --cp-off-file (default: the --time name).
+    #[arg(long)]
+    cp_off_time: Option<String>,
+    /// Operating-state name in the lump fragment.
+    #[arg(long, default_value = "static")]
+    state: String,
+    /// Flowing terminals of that state (comma-separated), for the lump fragment.
+    #[arg(long, value_delimiter = ',')]
+    flowing: Vec<String>,
+    #[command(flatten)]
+    common: FitCommon,
+}
+
+#[derive(Args)]
+struct CoolerArgs {
+    /// CSV file with a header row, units in brackets.
+    data: PathBuf,
+    /// Fan pressure-drop column (ignored with --fan-pressure-high/--fan-pressure-low).
+    #[arg(long, default_value = "dp_fan")]
+    fan_dp: String,
+    /// Fan upstream pressure column (p_cp); the drop is p_cp - p_lp.
+    #[arg(long, requires = "fan_pressure_low")]
+    fan_pressure_high: Option<String>,
+    /// Fan downstream pressure column (p_lp).
+    #[arg(long, requires = "fan_pressure_high")]
+    fan_pressure_low: Option<String>,
+    /// Cooler flow column.
+    #[arg(long, default_value = "Q_cooler")]
+    flow: String,
+    /// Cooler inlet temperature column.
+    #[arg(long, default_value = "T_hot")]
+    hot: String,
+    /// Cooler outlet temperature column.
+    #[arg(long, default_value = "T_cool")]
+    cool: String,
+    /// Ambient temperature column.
+    #[arg(long, default_value = "T_amb")]
+    ambient: String,
+    /// Oil (hlp32 is the excavator paper's, PHYSICS.md 3).
+    #[arg(long, default_value = "hlp32")]
+    fluid: String,
+    /// Oil density replacing the fluid's (e.g. 858kg/m3).
+    #[arg(long, allow_hyphen_values = true)]
+    density: Option<String>,
+    /// Oil specific heat replacing the fluid's (e.g. 1975J/kg/K).
+    #[arg(long, allow_hyphen_values = true)]
+    cp: Option<String>,
+    /// Fan pressure-drop normalisation ([E Eq 26]: 15 bar).
+    #[arg(long, default_value = "15bar", allow_hyphen_values = true)]
+    pressure_reference: String,
+    /// Cooler flow normalisation ([E Eq 26], PHYSICS.md 4.4: 5.54e-4 m3/s).
+    #[arg(long, default_value = "5.54e-4m3/s", allow_hyphen_values = true)]
+    flow_reference: String,
+    /// Cooler area for the mean k_con (e.g. 3.46m2, [E §4.7]).
+    #[arg(long, allow_hyphen_values = true)]
+    area: Option<String>,
+    #[command(flatten)]
+    common: FitCommon,
 }
 
 #[derive(Args)]
@@ -215,6 +407,7 @@ fn main() {
         Command::Solve(a) => run_solve(a),
         Command::Materials(a) => run_materials(a),
         Command::Reduce(a) => run_reduce(a),
+        Command::Fit(a) => run_fit(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -514,4 +707,216 @@ fn run_reduce(a: ReduceArgs) -> Result<()> {
         eprintln!("warning: the fit missed its target (see warnings above)");
     }
     Ok(())
+}
+
+fn quantity(flag: &str, text: &Option<String>, dim: units::Dimension) -> Result<Option<f64>> {
+    text.as_ref()
+        .map(|t| units::parse_quantity(t, dim).with_context(|| format!("{flag} {t}")))
+        .transpose()
+}
+
+fn fluid_of(name: Option<&str>, density: &Option<String>, cp: &Option<String>) -> Result<Option<lumpkit::fit::fluids::Fluid>> {
+    use lumpkit::fit::fluids::Fluid;
+    let rho = quantity("--density", density, units::Dimension::DENSITY)?;
+    let c = quantity("--cp", cp, units::Dimension::SPECIFIC_HEAT)?;
+    Ok(match (name, rho, c) {
+        (Some(n), r, c) => Some(Fluid::builtin(n)?.with_overrides(r, c)),
+        (None, Some(r), Some(c)) => Some(Fluid::constant(r, c)),
+        (None, None, None) => None,
+        (None, _, _) => bail!("give --fluid NAME ({}), or both --density and --cp", Fluid::names().join(", ")),
+    })
+}
+
+fn stem_of(p: &Path) -> String {
+    p.file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_else(|| "fit".into())
+}
+
+/// The shared tail of every fit: summary, plots, fragment, JSON and the exit status.
+fn finish_fit(
+    common: &FitCommon,
+    summary: String,
+    json: serde_json::Value,
+    converged: bool,
+    reason: &str,
+    plots: impl FnOnce(&Path) -> std::result::Result<Vec<PathBuf>, lumpkit::plot::PlotError>,
+    fragment: impl FnOnce() -> std::result::Result<lumpkit::lumpfile::LumpFragment, lumpkit::fit::FitError>,
+) -> Result<()> {
+    eprint!("{summary}");
+    if let Some(dir) = &common.plot {
+        for f in plots(dir)? {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    if !converged {
+        if common.json {
+            print_json(&json)?;
+        }
+        bail!("the fit did not converge ({reason}); no lump fragment written");
+    }
+    if let Some(out) = &common.out {
+        let command = std::iter::once("lumpkit".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" ");
+        fragment()?
+            .write(out, &command)
+            .with_context(|| format!("writing {}", out.display()))?;
+        eprintln!("wrote {}", out.display());
+    }
+    if common.json {
+        print_json(&json)?;
+    }
+    Ok(())
+}
+
+fn with_version(mut v: serde_json::Value) -> serde_json::Value {
+    v["lumpkit_version"] = json!(lumpkit::VERSION);
+    v
+}
+
+fn run_fit(a: FitArgs) -> Result<()> {
+    use lumpkit::fit::{case_drain, cooler, report, thermal_mass};
+    use units::Dimension as D;
+    match a.kind {
+        FitKind::CaseDrain(c) => {
+            let fluid = fluid_of(c.fluid.as_deref(), &c.density, &c.cp)?;
+            let loss = match (&c.case_temperature, &c.inlet_temperature) {
+                (Some(ct), Some(it)) => {
+                    let Some(fluid) = fluid else {
+                        bail!("the loss-heat share needs the fluid: give --fluid NAME, or --density and --cp")
+                    };
+                    Some(case_drain::LossConfig {
+                        case_temperature: ct.clone(),
+                        inlet_temperature: it.clone(),
+                        shaft_power: c.shaft_power.clone(),
+                        discharge_pressure: c.discharge_pressure.clone(),
+                        inlet_pressure_pa: quantity("--inlet-pressure", &c.inlet_pressure, D::PRESSURE)?,
+                        efficiency: c.efficiency,
+                        fluid,
+                    })
+                }
+                (None, None) => {
+                    if c.shaft_power.is_some() || c.discharge_pressure.is_some() {
+                        bail!("the loss-heat share needs --case-temperature and --inlet-temperature");
+                    }
+                    None
+                }
+                _ => bail!("the loss-heat share needs both --case-temperature and --inlet-temperature"),
+            };
+            let cfg = case_drain::CaseDrainConfig {
+                data: c.data.clone(),
+                temperature: c.temperature.clone(),
+                flow: c.flow.clone(),
+                discharge_flow: c.discharge_flow.clone(),
+                time: c.time.clone(),
+                reference_temperature_k: quantity("--reference-temperature", &c.reference_temperature, D::TEMPERATURE)?,
+                max_discharge_flow_m3_per_s: quantity("--max-discharge-flow", &c.max_discharge_flow, D::VOLUME_FLOW)?,
+                loss,
+            };
+            let fit = case_drain::fit_file(&cfg)?;
+            let stem = stem_of(&c.data);
+            finish_fit(
+                &c.common,
+                report::case_drain_summary(&fit),
+                with_version(serde_json::to_value(&fit)?),
+                fit.convergence.converged,
+                &fit.convergence.reason,
+                |dir| report::case_drain_plots(&fit, dir, &stem),
+                || Ok(report::case_drain_fragment(&fit)),
+            )
+        }
+        FitKind::ThermalMass(t) => {
+            let observation = match (&t.heat, &t.metal_temperature) {
+                (Some(h), None) => thermal_mass::Observation::Heat(h.clone()),
+                (None, Some(m)) => thermal_mass::Observation::MetalTemperature(m.clone()),
+                _ => bail!("give one observation: --heat COL (rate or cumulative) or --metal-temperature COL"),
+            };
+            let fluid = match (&t.fluid_temperature, &t.ramp_from, &t.ramp_to) {
+                (Some(c), None, None) => thermal_mass::FluidInput::Column(c.clone()),
+                (None, Some(_), Some(_)) => thermal_mass::FluidInput::Ramp {
+                    from_k: quantity("--ramp-from", &t.ramp_from, D::TEMPERATURE)?.unwrap_or_default(),
+                    to_k: quantity("--ramp-to", &t.ramp_to, D::TEMPERATURE)?.unwrap_or_default(),
+                    duration_s: quantity("--ramp-duration", &Some(t.ramp_duration.clone()), D::TIME)?.unwrap_or_default(),
+                    start_s: quantity("--ramp-start", &Some(t.ramp_start.clone()), D::TIME)?.unwrap_or_default(),
+                },
+                _ => bail!("give the fluid temperature: --fluid-temperature COL, or --ramp-from and --ramp-to (with --ramp-duration)"),
+            };
+            let cp_off = match (&t.cp_off_heat, &t.cp_off_file) {
+                (Some(c), None) => Some(thermal_mass::CpOff::Column(c.clone())),
+                (None, Some(f)) => Some(thermal_mass::CpOff::File {
+                    path: f.clone(),
+                    time: t.cp_off_time.clone().unwrap_or_else(|| t.time.clone()),
+                    column: t
+                        .cp_off_column
+                        .clone()
+                        .or_else(|| t.heat.clone())
+                        .unwrap_or_default(),
+                }),
+                (None, None) => None,
+                _ => bail!("give either --cp-off-heat or --cp-off-file, not both"),
+            };
+            let cfg = thermal_mass::ThermalMassConfig {
+                data: t.data.clone(),
+                time: t.time.clone(),
+                observation,
+                fluid,
+                mass_kg: quantity("--mass", &t.mass, D::MASS)?,
+                specific_heat_j_per_kg_k: quantity("--cp", &t.cp, D::SPECIFIC_HEAT)?,
+                window_s: quantity("--window-s", &t.window_s, D::TIME)?,
+                cp_off,
+                state: t.state.clone(),
+                flowing: t.flowing.clone(),
+            };
+            let fit = thermal_mass::fit_file(&cfg)?;
+            let stem = stem_of(&t.data);
+            finish_fit(
+                &t.common,
+                report::thermal_mass_summary(&fit),
+                with_version(serde_json::to_value(&fit)?),
+                fit.convergence.converged,
+                &fit.convergence.reason,
+                |dir| report::thermal_mass_plots(&fit, dir, &stem),
+                || report::thermal_mass_fragment(&fit),
+            )
+        }
+        FitKind::Cooler(c) => {
+            let Some(fluid) = fluid_of(Some(&c.fluid), &c.density, &c.cp)? else {
+                bail!("no fluid")
+            };
+            let fan = match (&c.fan_pressure_high, &c.fan_pressure_low) {
+                (Some(h), Some(l)) => cooler::FanPressure::Pair {
+                    high: h.clone(),
+                    low: l.clone(),
+                },
+                _ => cooler::FanPressure::Drop(c.fan_dp.clone()),
+            };
+            let cfg = cooler::CoolerConfig {
+                data: c.data.clone(),
+                fan,
+                flow: c.flow.clone(),
+                hot: c.hot.clone(),
+                cool: c.cool.clone(),
+                ambient: c.ambient.clone(),
+                fluid,
+                pressure_reference_pa: units::parse_quantity(&c.pressure_reference, D::PRESSURE)
+                    .with_context(|| format!("--pressure-reference {}", c.pressure_reference))?,
+                flow_reference_m3_per_s: units::parse_quantity(&c.flow_reference, D::VOLUME_FLOW)
+                    .with_context(|| format!("--flow-reference {}", c.flow_reference))?,
+                area_m2: quantity("--area", &c.area, D::AREA)?,
+            };
+            let fit = cooler::fit_file(&cfg)?;
+            let stem = stem_of(&c.data);
+            finish_fit(
+                &c.common,
+                report::cooler_summary(&fit),
+                with_version(serde_json::to_value(&fit)?),
+                fit.convergence.converged,
+                &fit.convergence.reason,
+                |dir| report::cooler_plots(&fit, dir, &stem),
+                || Ok(report::cooler_fragment(&fit)),
+            )
+        }
+    }
 }

@@ -209,13 +209,15 @@ pub fn cooler_points(rng: &mut Rng, design: &[(f64, f64)], noise: f64) -> Cooler
     d
 }
 
-/// V4 decorrelated design: 5 idle speeds (0.6..1.0 of maximum: flow ∝ speed) times 4
-/// proportional-valve settings (fan Δp = 15 bar x setting x speed², settings 0.5..1.4), 20
-/// points.
+/// V4 decorrelated design: 6 idle speeds (0.5..1.0 of maximum; flow ∝ speed) times 5
+/// proportional-valve settings (fan Δp = 15 bar x setting x speed², settings 0.2..2.2), 30
+/// points. With 1 % noise this gives σ(a) ≈ 1.1 % and σ(b) ≈ 0.5 %, so ±2 % on `a` is about
+/// 1.8 σ (a 20-point grid over settings 0.5..1.4 gives σ(a) ≈ 2.6 %, too wide for ±2 %).
 pub fn cooler_v4_design() -> Vec<(f64, f64)> {
     let mut v = Vec::new();
-    for s in [0.6, 0.7, 0.8, 0.9, 1.0] {
-        for setting in [0.5, 0.8, 1.1, 1.4] {
+    for i in 0..6 {
+        let s = 0.5 + 0.1 * i as f64;
+        for setting in [0.2, 0.7, 1.2, 1.7, 2.2] {
             v.push((COOLER_DP_REF_PA * setting * s * s, COOLER_FLOW_REF_M3_PER_S * s));
         }
     }
