@@ -10,7 +10,10 @@
 //! with `Δp_ref = 15 bar` and `Q_ref = 5.54e-4 m³/s` by default (both configurable), `Δp_fan`
 //! one column or the difference of two pressure columns (`p_cp − p_lp`), and `ρ`, `c_p` at the
 //! mean of hot and cool temperature. `(a, b)` come from non-negative least squares
-//! ([`crate::optim::nnls`]); the intervals from `s² (XᵀX)⁻¹` on the free parameters, Student-t
+//! ([`crate::optim::nnls`]) on residuals relative to the measured `k_i` (the heat-balance error
+//! scales with the heat rejected; with absolute residuals the high-`k` points' larger scatter
+//! made the intervals of `a` cover the truth only 90 % of the time in the 200-draw test); the
+//! intervals from `s² (XᵀX)⁻¹` of the weighted rows on the free parameters, Student-t
 //! with `m − p` degrees of freedom (a parameter held at 0 by its bound is reported as such, with
 //! a one-sided interval). `r2` is `1 − SSR/SST` about the mean of `k` (not the inflated
 //! uncentred R² of a regression through the origin). With fan Δp and flow varied together
@@ -251,10 +254,19 @@ pub fn fit_rows(rows: &CoolerRows, dp_ref: f64, q_ref: f64, area_m2: Option<f64>
     let x1: Vec<f64> = rows.fan_dp_pa.iter().map(|v| v / dp_ref).collect();
     let x2: Vec<f64> = rows.flow_m3_per_s.iter().map(|v| v / q_ref).collect();
     let y = &rows.conductance_w_per_k;
-    let a_mat = faer::Mat::from_fn(m, 2, |i, j| if j == 0 { x1[i] } else { x2[i] });
-    let (coef, _) = nnls(&a_mat, y);
+    if let Some(i) = (0..m).find(|&i| !(y[i] > 0.0)) {
+        return Err(FitError::Degenerate {
+            file: rows.file.clone(),
+            why: format!("row {} has a measured conductance {} W/K <= 0 (T_cool above T_hot?)", i + 1, y[i]),
+        });
+    }
+    // Relative residuals (k_i − k̂_i)/k_i: the heat-balance error scales with the heat rejected.
+    let a_mat = faer::Mat::from_fn(m, 2, |i, j| if j == 0 { x1[i] } else { x2[i] } / y[i]);
+    let ones = vec![1.0; m];
+    let (coef, _) = nnls(&a_mat, &ones);
     let fitted: Vec<f64> = (0..m).map(|i| coef[0] * x1[i] + coef[1] * x2[i]).collect();
-    let residuals: Vec<f64> = (0..m).map(|i| y[i] - fitted[i]).collect();
+    let abs_residuals: Vec<f64> = (0..m).map(|i| y[i] - fitted[i]).collect();
+    let residuals: Vec<f64> = (0..m).map(|i| abs_residuals[i] / y[i]).collect();
     let free: Vec<usize> = (0..2).filter(|&j| coef[j] > 0.0).collect();
     if free.is_empty() {
         return Err(FitError::Degenerate {
@@ -316,7 +328,7 @@ pub fn fit_rows(rows: &CoolerRows, dp_ref: f64, q_ref: f64, area_m2: Option<f64>
     let mean_k = mean(y);
     Ok(CoolerFit {
         file: rows.file.clone(),
-        model: format!("k = a dp_fan/{dp_ref} Pa + b Q/{q_ref} m3/s (NNLS, no intercept)"),
+        model: format!("k = a dp_fan/{dp_ref} Pa + b Q/{q_ref} m3/s (NNLS on relative residuals, no intercept)"),
         a_w_per_k: est[0].value,
         a_w_per_k_ci95: est[0].ci95,
         a_w_per_k_standard_error: est[0].standard_error,
@@ -335,12 +347,12 @@ pub fn fit_rows(rows: &CoolerRows, dp_ref: f64, q_ref: f64, area_m2: Option<f64>
         area_m2,
         fluid: String::new(),
         r2: r_squared(y, &fitted),
-        rmse_w_per_k: rmse(&residuals),
+        rmse_w_per_k: rmse(&abs_residuals),
         quality: Quality {
             points: m,
             parameters: free.len(),
             r2: r_squared(y, &fitted),
-            rmse: rmse(&residuals),
+            rmse: rmse(&abs_residuals),
             residual_unit: "W/K".into(),
             residual_check: check,
         },
