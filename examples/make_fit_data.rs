@@ -109,7 +109,14 @@ fn cooler() -> std::io::Result<()> {
 fn lump_v17() -> std::io::Result<()> {
     let d = synthetic::lump_ramp_v17(&mut Rng::new(17), 4.0, 480.0, 0.002);
     let rows: Vec<String> = (0..d.time_s.len())
-        .map(|i| format!("{:.1},{:.4},{:.6}", d.time_s[i], f_of_k(d.fluid_k[i]), d.heat_j[i] / 1e3))
+        .map(|i| {
+            format!(
+                "{:.1},{:.4},{:.6}",
+                d.time_s[i],
+                f_of_k(d.fluid_k[i]),
+                d.heat_j[i] / 1e3
+            )
+        })
         .collect();
     write(
         "fits/data/lump_ramp_v17.csv",
@@ -172,7 +179,8 @@ end_s = 480
 step_s = 2
 "#
     );
-    let spec = lumpkit::spec::SolveSpec::parse(&spec_text, Path::new("examples/make_fit_data.rs (actuator ramp)"))?;
+    let spec =
+        lumpkit::spec::SolveSpec::parse(&spec_text, Path::new("examples/make_fit_data.rs (actuator ramp)"))?;
     let lib = lumpkit::materials::Library::builtin()?;
     let bound = spec.bind(&mesh, &lib)?;
     let t = std::time::Instant::now();
@@ -193,7 +201,12 @@ step_s = 2
         .map(|k| {
             let tt = tr.time_s[k];
             let tf = synthetic::ramp(tt, T_60F_K, T_250F_K, 480.0);
-            format!("{:.1},{:.4},{:.6}", tt, f_of_k(tf), tr.stored_energy_j[0][k] / 1e3)
+            format!(
+                "{:.1},{:.4},{:.6}",
+                tt,
+                f_of_k(tf),
+                tr.stored_energy_j[0][k] / 1e3
+            )
         })
         .collect();
     write(

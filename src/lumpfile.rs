@@ -324,7 +324,10 @@ impl LumpFragment {
         }
         if let Some(c) = &self.case_drain {
             if !c.exponent.is_finite() {
-                return Err(bad("case_drain.exponent", format!("must be finite, got {}", c.exponent)));
+                return Err(bad(
+                    "case_drain.exponent",
+                    format!("must be finite, got {}", c.exponent),
+                ));
             }
             for (f, v) in [
                 ("case_drain.reference_temperature_k", c.reference_temperature_k),
@@ -342,7 +345,10 @@ impl LumpFragment {
             }
         }
         if let Some(c) = &self.cooler {
-            for (f, v) in [("cooler.a_w_per_k", c.a_w_per_k), ("cooler.b_w_per_k", c.b_w_per_k)] {
+            for (f, v) in [
+                ("cooler.a_w_per_k", c.a_w_per_k),
+                ("cooler.b_w_per_k", c.b_w_per_k),
+            ] {
                 if !(v >= 0.0) {
                     return Err(bad(f, format!("must be >= 0, got {v}")));
                 }

@@ -38,7 +38,7 @@ enum Command {
     Materials(MaterialsArgs),
     /// Fit lumped parameters to CSV transients from tests, CFD or FEM: a pump's case-drain law,
     /// a lump's effective thermal mass and tie, a cooler's conductance regression.
-    Fit(FitArgs),
+    Fit(Box<FitArgs>),
 }
 
 #[derive(Args)]
@@ -407,7 +407,7 @@ fn main() {
         Command::Solve(a) => run_solve(a),
         Command::Materials(a) => run_materials(a),
         Command::Reduce(a) => run_reduce(a),
-        Command::Fit(a) => run_fit(a),
+        Command::Fit(a) => run_fit(*a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -715,7 +715,11 @@ fn quantity(flag: &str, text: &Option<String>, dim: units::Dimension) -> Result<
         .transpose()
 }
 
-fn fluid_of(name: Option<&str>, density: &Option<String>, cp: &Option<String>) -> Result<Option<lumpkit::fit::fluids::Fluid>> {
+fn fluid_of(
+    name: Option<&str>,
+    density: &Option<String>,
+    cp: &Option<String>,
+) -> Result<Option<lumpkit::fit::fluids::Fluid>> {
     use lumpkit::fit::fluids::Fluid;
     let rho = quantity("--density", density, units::Dimension::DENSITY)?;
     let c = quantity("--cp", cp, units::Dimension::SPECIFIC_HEAT)?;
@@ -723,7 +727,10 @@ fn fluid_of(name: Option<&str>, density: &Option<String>, cp: &Option<String>) -
         (Some(n), r, c) => Some(Fluid::builtin(n)?.with_overrides(r, c)),
         (None, Some(r), Some(c)) => Some(Fluid::constant(r, c)),
         (None, None, None) => None,
-        (None, _, _) => bail!("give --fluid NAME ({}), or both --density and --cp", Fluid::names().join(", ")),
+        (None, _, _) => bail!(
+            "give --fluid NAME ({}), or both --density and --cp",
+            Fluid::names().join(", ")
+        ),
     })
 }
 
@@ -741,7 +748,7 @@ fn finish_fit(
     converged: bool,
     reason: &str,
     plots: impl FnOnce(&Path) -> std::result::Result<Vec<PathBuf>, lumpkit::plot::PlotError>,
-    fragment: impl FnOnce() -> std::result::Result<lumpkit::lumpfile::LumpFragment, lumpkit::fit::FitError>,
+    fragment: impl FnOnce() -> Result<lumpkit::lumpfile::LumpFragment>,
 ) -> Result<()> {
     eprint!("{summary}");
     if let Some(dir) = &common.plot {
@@ -811,8 +818,16 @@ fn run_fit(a: FitArgs) -> Result<()> {
                 flow: c.flow.clone(),
                 discharge_flow: c.discharge_flow.clone(),
                 time: c.time.clone(),
-                reference_temperature_k: quantity("--reference-temperature", &c.reference_temperature, D::TEMPERATURE)?,
-                max_discharge_flow_m3_per_s: quantity("--max-discharge-flow", &c.max_discharge_flow, D::VOLUME_FLOW)?,
+                reference_temperature_k: quantity(
+                    "--reference-temperature",
+                    &c.reference_temperature,
+                    D::TEMPERATURE,
+                )?,
+                max_discharge_flow_m3_per_s: quantity(
+                    "--max-discharge-flow",
+                    &c.max_discharge_flow,
+                    D::VOLUME_FLOW,
+                )?,
                 loss,
             };
             let fit = case_drain::fit_file(&cfg)?;
@@ -831,7 +846,9 @@ fn run_fit(a: FitArgs) -> Result<()> {
             let observation = match (&t.heat, &t.metal_temperature) {
                 (Some(h), None) => thermal_mass::Observation::Heat(h.clone()),
                 (None, Some(m)) => thermal_mass::Observation::MetalTemperature(m.clone()),
-                _ => bail!("give one observation: --heat COL (rate or cumulative) or --metal-temperature COL"),
+                _ => {
+                    bail!("give one observation: --heat COL (rate or cumulative) or --metal-temperature COL")
+                }
             };
             let fluid = match (&t.fluid_temperature, &t.ramp_from, &t.ramp_to) {
                 (Some(c), None, None) => thermal_mass::FluidInput::Column(c.clone()),
@@ -878,7 +895,7 @@ fn run_fit(a: FitArgs) -> Result<()> {
                 fit.convergence.converged,
                 &fit.convergence.reason,
                 |dir| report::thermal_mass_plots(&fit, dir, &stem),
-                || report::thermal_mass_fragment(&fit),
+                || Ok(report::thermal_mass_fragment(&fit)?),
             )
         }
         FitKind::Cooler(c) => {

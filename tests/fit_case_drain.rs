@@ -26,11 +26,19 @@ fn v15_recovers_the_exponent_and_the_discharge_dependence() {
     let d = case_drain_v15(&mut Rng::new(1), 200);
     let f = fit_data(&data_of(&d, true), Some(T_60F_K), None).unwrap();
     assert!(f.convergence.converged);
-    assert!((f.case_drain_exponent - 4.4).abs() <= 0.1, "{}", f.case_drain_exponent);
+    assert!(
+        (f.case_drain_exponent - 4.4).abs() <= 0.1,
+        "{}",
+        f.case_drain_exponent
+    );
     assert!(f.case_drain_exponent_ci95[0] <= 4.4 && 4.4 <= f.case_drain_exponent_ci95[1]);
     // Truth of the generator (PHYSICS.md 6.4 item 5): k_Q = 0.3, Q_ref = 0.25 gpm at 60 °F, Q_max
     // = 25 gpm (the data's largest discharge flow).
-    assert!((f.discharge_flow_coefficient - 0.3).abs() < 0.05, "{}", f.discharge_flow_coefficient);
+    assert!(
+        (f.discharge_flow_coefficient - 0.3).abs() < 0.05,
+        "{}",
+        f.discharge_flow_coefficient
+    );
     assert!((f.reference_flow_m3_per_s / (0.25 * GPM) - 1.0).abs() < 0.03);
     assert!((f.max_discharge_flow_m3_per_s.unwrap() / V15.max_discharge_flow_m3_per_s - 1.0).abs() < 1e-12);
     assert!(f.r2 > 0.99 && f.quality.residual_check.passed, "{:?}", f.quality);
@@ -134,12 +142,19 @@ fn celsius_data_labelled_kelvin_is_refused_and_celsius_labelled_celsius_is_conve
     let e = fit_file(&CaseDrainConfig::new(bad.clone(), "T", "Q")).unwrap_err();
     assert!(matches!(e, FitError::NotAbsoluteTemperature { .. }), "{e}");
     let msg = e.to_string();
-    assert!(msg.contains("celsius_as_kelvin.csv") && msg.contains("degC"), "{msg}");
+    assert!(
+        msg.contains("celsius_as_kelvin.csv") && msg.contains("degC"),
+        "{msg}"
+    );
     let good = tmp("celsius_as_celsius.csv", &as_c);
     let f = fit_file(&CaseDrainConfig::new(good, "T", "Q")).unwrap();
     // Without the discharge column the truth's (1 + 0.3 Q_d/Q_max) factor is noise-like
     // scatter, so only check the exponent loosely here; the point is the unit conversion.
-    assert!((f.case_drain_exponent - 4.4).abs() < 0.6, "{}", f.case_drain_exponent);
+    assert!(
+        (f.case_drain_exponent - 4.4).abs() < 0.6,
+        "{}",
+        f.case_drain_exponent
+    );
     // A bare-number reference temperature is K: 60 is refused.
     let e = fit_data(&data_of(&d, false), Some(60.0), None).unwrap_err();
     assert!(e.to_string().contains("60degF"), "{e}");
@@ -152,7 +167,10 @@ fn celsius_data_labelled_kelvin_is_refused_and_celsius_labelled_celsius_is_conve
         .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_ne!(out.status.code(), Some(0));
-    assert!(err.contains("celsius_as_kelvin.csv") && err.contains("column 1"), "{err}");
+    assert!(
+        err.contains("celsius_as_kelvin.csv") && err.contains("column 1"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -177,7 +195,12 @@ fn cli_json_has_the_issue_keys_and_out_writes_a_readable_fragment() {
         .arg(&out_file)
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for key in [
         "case_drain_exponent",

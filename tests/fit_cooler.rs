@@ -89,7 +89,10 @@ fn v4_idle_speed_only_data_give_a_wide_interval_on_a_and_a_warning() {
             warned &= f.warnings.iter().any(|w| w.contains("correlated"));
         }
         let sigma = sum / 50.0;
-        println!("idle speeds {lo}-1.0: mean reported sigma(a) = {:.2} %", 100.0 * sigma);
+        println!(
+            "idle speeds {lo}-1.0: mean reported sigma(a) = {:.2} %",
+            100.0 * sigma
+        );
         assert!((sigma / expect - 1.0).abs() < tol, "{sigma}");
         assert!(warned);
     }
@@ -104,7 +107,11 @@ fn cooler_intervals_cover_the_truth_over_200_draws() {
         cov[0] += (f.a_w_per_k_ci95[0] <= A && A <= f.a_w_per_k_ci95[1]) as usize;
         cov[1] += (f.b_w_per_k_ci95[0] <= B && B <= f.b_w_per_k_ci95[1]) as usize;
     }
-    println!("cooler coverage: a {} %, b {} %", cov[0] as f64 / 2.0, cov[1] as f64 / 2.0);
+    println!(
+        "cooler coverage: a {} %, b {} %",
+        cov[0] as f64 / 2.0,
+        cov[1] as f64 / 2.0
+    );
     for c in cov {
         assert!((184..=196).contains(&c), "{cov:?}");
     }
@@ -125,7 +132,12 @@ fn cli_cooler_json_keys() {
         ])
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     for key in ["a_w_per_k", "a_w_per_k_ci95", "b_w_per_k", "b_w_per_k_ci95", "r2"] {
         assert!(!v[key].is_null(), "{key}");

@@ -6,7 +6,7 @@
 use lumpkit::fit::case_drain::{fit_file, CaseDrainConfig};
 use lumpkit::fit::csv::CsvError;
 use lumpkit::fit::FitError;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const GOOD: &str = "# synthetic test file\n\nt [s],T [degF],Q [gpm]\n0,60,0.25\n1,100,0.35\n\n# a comment between rows\n2,150,0.52\n3,200,0.75\n4,250,1.0\n";
@@ -17,20 +17,23 @@ fn file(name: &str, text: &str) -> PathBuf {
     p
 }
 
-fn cfg(p: &PathBuf) -> CaseDrainConfig {
-    let mut c = CaseDrainConfig::new(p.clone(), "T", "Q");
+fn cfg(p: &Path) -> CaseDrainConfig {
+    let mut c = CaseDrainConfig::new(p.to_path_buf(), "T", "Q");
     c.time = Some("t".into());
     c
 }
 
-fn cli(p: &PathBuf) -> (i32, String) {
+fn cli(p: &Path) -> (i32, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_lumpkit"))
         .args(["fit", "case-drain"])
         .arg(p)
         .args(["--temperature", "T", "--flow", "Q", "--time", "t"])
         .output()
         .unwrap();
-    (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).into())
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
 }
 
 #[test]
@@ -38,12 +41,17 @@ fn blank_lines_and_comments_are_tolerated() {
     let p = file("good.csv", GOOD);
     let f = fit_file(&cfg(&p)).unwrap();
     assert_eq!(f.quality.points, 5);
-    assert_eq!(f.data_comments, vec!["synthetic test file", "a comment between rows"]);
+    assert_eq!(
+        f.data_comments,
+        vec!["synthetic test file", "a comment between rows"]
+    );
     assert_eq!(cli(&p).0, 0);
 }
 
 /// (file name, contents, expected library error, substrings of the message: file, line, column, cause)
-fn cases() -> Vec<(&'static str, String, fn(&FitError) -> bool, Vec<&'static str>)> {
+type Case = (&'static str, String, fn(&FitError) -> bool, Vec<&'static str>);
+
+fn cases() -> Vec<Case> {
     vec![
         (
             "missing_column.csv",
@@ -54,43 +62,117 @@ fn cases() -> Vec<(&'static str, String, fn(&FitError) -> bool, Vec<&'static str
         (
             "non_numeric.csv",
             GOOD.replace("2,150,0.52", "2,150,abc"),
-            |e| matches!(e, FitError::Csv(CsvError::NonNumeric { line: 8, column: 3, .. })),
+            |e| {
+                matches!(
+                    e,
+                    FitError::Csv(CsvError::NonNumeric {
+                        line: 8,
+                        column: 3,
+                        ..
+                    })
+                )
+            },
             vec!["non_numeric.csv", "line 8", "column 3", "'abc' is not a number"],
         ),
         (
             "nan.csv",
             GOOD.replace("1,100,0.35", "1,NaN,0.35"),
-            |e| matches!(e, FitError::Csv(CsvError::NotFinite { line: 5, column: 2, .. })),
+            |e| {
+                matches!(
+                    e,
+                    FitError::Csv(CsvError::NotFinite {
+                        line: 5,
+                        column: 2,
+                        ..
+                    })
+                )
+            },
             vec!["nan.csv", "line 5", "column 2", "not a finite number"],
         ),
         (
             "inf.csv",
             GOOD.replace("3,200,0.75", "3,200,inf"),
-            |e| matches!(e, FitError::Csv(CsvError::NotFinite { line: 9, column: 3, .. })),
+            |e| {
+                matches!(
+                    e,
+                    FitError::Csv(CsvError::NotFinite {
+                        line: 9,
+                        column: 3,
+                        ..
+                    })
+                )
+            },
             vec!["inf.csv", "line 9", "column 3", "'inf'"],
         ),
         (
             "non_increasing_time.csv",
             GOOD.replace("3,200,0.75", "1.5,200,0.75"),
-            |e| matches!(e, FitError::Csv(CsvError::NonIncreasing { line: 9, column: 1, .. })),
-            vec!["non_increasing_time.csv", "line 9", "column 1", "time does not increase"],
+            |e| {
+                matches!(
+                    e,
+                    FitError::Csv(CsvError::NonIncreasing {
+                        line: 9,
+                        column: 1,
+                        ..
+                    })
+                )
+            },
+            vec![
+                "non_increasing_time.csv",
+                "line 9",
+                "column 1",
+                "time does not increase",
+            ],
         ),
         (
             "unknown_unit.csv",
             GOOD.replace("Q [gpm]", "Q [furlong/fortnight]"),
-            |e| matches!(e, FitError::Csv(CsvError::BadUnit { line: 3, column: 3, .. })),
+            |e| {
+                matches!(
+                    e,
+                    FitError::Csv(CsvError::BadUnit {
+                        line: 3,
+                        column: 3,
+                        ..
+                    })
+                )
+            },
             vec!["unknown_unit.csv", "line 3", "column 3", "unknown unit 'furlong'"],
         ),
         (
             "inconsistent_unit.csv",
             GOOD.replace("Q [gpm]", "Q [degF]"),
-            |e| matches!(e, FitError::Csv(CsvError::InconsistentUnit { line: 3, column: 3, .. })),
-            vec!["inconsistent_unit.csv", "line 3", "column 3", "'degF' is a temperature", "volume flow"],
+            |e| {
+                matches!(
+                    e,
+                    FitError::Csv(CsvError::InconsistentUnit {
+                        line: 3,
+                        column: 3,
+                        ..
+                    })
+                )
+            },
+            vec![
+                "inconsistent_unit.csv",
+                "line 3",
+                "column 3",
+                "'degF' is a temperature",
+                "volume flow",
+            ],
         ),
         (
             "no_unit.csv",
             GOOD.replace("T [degF]", "T"),
-            |e| matches!(e, FitError::Csv(CsvError::NoUnit { line: 3, column: 2, .. })),
+            |e| {
+                matches!(
+                    e,
+                    FitError::Csv(CsvError::NoUnit {
+                        line: 3,
+                        column: 2,
+                        ..
+                    })
+                )
+            },
             vec!["no_unit.csv", "line 3", "column 2", "has no unit"],
         ),
         (
@@ -102,14 +184,28 @@ fn cases() -> Vec<(&'static str, String, fn(&FitError) -> bool, Vec<&'static str
         (
             "too_few_points.csv",
             "t [s],T [degF],Q [gpm]\n0,60,0.25\n1,100,0.35\n".into(),
-            |e| matches!(e, FitError::TooFewPoints { points: 2, parameters: 2, needed: 3, .. }),
+            |e| {
+                matches!(
+                    e,
+                    FitError::TooFewPoints {
+                        points: 2,
+                        parameters: 2,
+                        needed: 3,
+                        ..
+                    }
+                )
+            },
             vec!["too_few_points.csv", "too few points", "2 rows", "2 parameters"],
         ),
         (
             "celsius_as_kelvin.csv",
             GOOD.replace("T [degF]", "T [K]"),
             |e| matches!(e, FitError::NotAbsoluteTemperature { column: 2, .. }),
-            vec!["celsius_as_kelvin.csv", "column 2", "degC or degF labelled as an absolute unit"],
+            vec![
+                "celsius_as_kelvin.csv",
+                "column 2",
+                "degC or degF labelled as an absolute unit",
+            ],
         ),
         (
             "fahrenheit_as_rankine.csv",
@@ -120,7 +216,16 @@ fn cases() -> Vec<(&'static str, String, fn(&FitError) -> bool, Vec<&'static str
         (
             "negative_flow.csv",
             GOOD.replace("1,100,0.35", "1,100,-0.35"),
-            |e| matches!(e, FitError::BadValue { line: 5, column: 3, .. }),
+            |e| {
+                matches!(
+                    e,
+                    FitError::BadValue {
+                        line: 5,
+                        column: 3,
+                        ..
+                    }
+                )
+            },
             vec!["negative_flow.csv", "line 5", "column 3", "must be > 0"],
         ),
         (

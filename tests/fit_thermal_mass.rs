@@ -4,8 +4,8 @@
 
 use lumpkit::fit::synthetic::{self, Rng, T_250F_K, T_60F_K};
 use lumpkit::fit::thermal_mass::{
-    fit_file, fit_series, metal_temperature, series_from_arrays, CpOff, FluidInput, Observation, ObservationKind,
-    ThermalMassConfig,
+    fit_file, fit_series, metal_temperature, series_from_arrays, CpOff, FluidInput, Observation,
+    ObservationKind, ThermalMassConfig,
 };
 use std::process::Command;
 
@@ -40,7 +40,11 @@ fn v17_recovers_c_and_ua() {
     assert!((f.equilibrated_heat_j.unwrap() / 208.1e3 - 1.0).abs() <= 0.02);
     assert!((f.effective_mass_fraction.unwrap() - 1.0).abs() <= 0.02);
     // Asymptotic lag r C/UA = (105.56 K / 480 s) x 98.6 s = 21.7 K (PHYSICS.md 7.3).
-    assert!((f.asymptotic_lag_k / 21.68 - 1.0).abs() < 0.03, "{}", f.asymptotic_lag_k);
+    assert!(
+        (f.asymptotic_lag_k / 21.68 - 1.0).abs() < 0.03,
+        "{}",
+        f.asymptotic_lag_k
+    );
     assert!(f.quality.residual_check.passed);
     // A pinned cost: LM from the τ-grid start needs few iterations.
     assert!(f.convergence.iterations <= 20, "{}", f.convergence.iterations);
@@ -51,13 +55,20 @@ fn heat_rate_and_metal_temperature_observations() {
     // Same V17 truth observed as a heat rate (W) and as a metal temperature (which fixes τ only).
     let tau = synthetic::V17_CAPACITANCE_J_PER_K / synthetic::V17_CONDUCTANCE_W_PER_K;
     let t: Vec<f64> = (0..=120).map(|i| i as f64 * 4.0).collect();
-    let tf: Vec<f64> = t.iter().map(|x| synthetic::ramp(*x, T_60F_K, T_250F_K, 480.0)).collect();
+    let tf: Vec<f64> = t
+        .iter()
+        .map(|x| synthetic::ramp(*x, T_60F_K, T_250F_K, 480.0))
+        .collect();
     let tm = metal_temperature(&t, &tf, tau, T_60F_K);
     let q: Vec<f64> = (0..t.len()).map(|i| 20.0 * (tf[i] - tm[i])).collect();
     let f = fit_series(&series_from_arrays(&t, &tf, &q, ObservationKind::HeatRate), None).unwrap();
     assert!((f.capacitance_j_per_k.unwrap() / 1972.0 - 1.0).abs() < 1e-4);
     assert!((f.conductance_w_per_k.unwrap() / 20.0 - 1.0).abs() < 1e-4);
-    let g = fit_series(&series_from_arrays(&t, &tf, &tm, ObservationKind::MetalTemperature), None).unwrap();
+    let g = fit_series(
+        &series_from_arrays(&t, &tf, &tm, ObservationKind::MetalTemperature),
+        None,
+    )
+    .unwrap();
     assert!((g.time_constant_s / tau - 1.0).abs() < 1e-4 && g.capacitance_j_per_k.is_none());
     assert!(g.warnings.iter().any(|w| w.contains("only the time constant")));
 }
@@ -118,7 +129,11 @@ fn reservoir_two_lump_truth_cp_off_subtraction_and_window() {
     let mut w = c.clone();
     w.window_s = Some(200.0);
     let wf = fit_file(&w).unwrap();
-    assert!(wf.window_s == 200.0 && wf.quality.points == 41, "{}", wf.quality.points);
+    assert!(
+        wf.window_s == 200.0 && wf.quality.points == 41,
+        "{}",
+        wf.quality.points
+    );
 }
 
 #[test]
@@ -136,7 +151,11 @@ fn actuator_fem_ramp_reports_model_form_error() {
     let f = fit_file(&c).unwrap();
     assert!(f.convergence.converged && !f.quality.residual_check.passed);
     assert!(f.warnings.iter().any(|w| w.contains("model-form")));
-    assert!(f.lag_error_relative > 0.001 && f.lag_error_relative < 0.05, "{}", f.lag_error_relative);
+    assert!(
+        f.lag_error_relative > 0.001 && f.lag_error_relative < 0.05,
+        "{}",
+        f.lag_error_relative
+    );
 }
 
 #[test]
@@ -169,9 +188,19 @@ fn cli_thermal_mass_json_and_fragment() {
         .arg(&out_file)
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in ["effective_mass_fraction", "capacitance_j_per_k", "conductance_w_per_k", "window_s"] {
+    for key in [
+        "effective_mass_fraction",
+        "capacitance_j_per_k",
+        "conductance_w_per_k",
+        "window_s",
+    ] {
         assert!(v[key].is_number(), "{key}");
     }
     // V17 tolerances on the shipped file.

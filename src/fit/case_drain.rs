@@ -141,29 +141,25 @@ pub struct ProfileFit {
 /// Upper end of the k_Q search.
 pub const MAX_DISCHARGE_COEFFICIENT: f64 = 1000.0;
 
-/// Least squares of `w − g` on `[1, x]` for fixed `k`: returns (a, n, ssr).
-fn inner(x: &[f64], y: &[f64], z: Option<&[f64]>, k: f64) -> (f64, f64, f64) {
+/// The profile at fixed `k`: least squares of `y − ln(1 + k z)` on `[1, x]`, closed form;
+/// returns (ln Q_ref, n, sum of squared residuals).
+pub fn profile_at(x: &[f64], y: &[f64], z: Option<&[f64]>, k: f64) -> (f64, f64, f64) {
     let m = x.len() as f64;
-    let w = |i: usize| y[i] - z.map(|z| (k * z[i]).ln_1p()).unwrap_or(0.0);
-    let (mut sx, mut sw) = (0.0, 0.0);
-    for i in 0..x.len() {
-        sx += x[i];
-        sw += w(i);
-    }
-    let (mx, mw) = (sx / m, sw / m);
+    let w: Vec<f64> = match z {
+        Some(z) => y.iter().zip(z).map(|(y, z)| y - (k * z).ln_1p()).collect(),
+        None => y.to_vec(),
+    };
+    let mx = x.iter().sum::<f64>() / m;
+    let mw = w.iter().sum::<f64>() / m;
     let (mut sxx, mut sxw) = (0.0, 0.0);
-    for i in 0..x.len() {
-        let dx = x[i] - mx;
+    for (xi, wi) in x.iter().zip(&w) {
+        let dx = xi - mx;
         sxx += dx * dx;
-        sxw += dx * (w(i) - mw);
+        sxw += dx * (wi - mw);
     }
     let n = sxw / sxx;
     let a = mw - n * mx;
-    let mut ssr = 0.0;
-    for i in 0..x.len() {
-        let r = w(i) - a - n * x[i];
-        ssr += r * r;
-    }
+    let ssr = x.iter().zip(&w).map(|(xi, wi)| (wi - a - n * xi).powi(2)).sum();
     (a, n, ssr)
 }
 
@@ -172,7 +168,7 @@ pub fn fit_profile(x: &[f64], y: &[f64], z: Option<&[f64]>) -> ProfileFit {
     let mut evaluations = 0;
     let mut eval = |k: f64| {
         evaluations += 1;
-        inner(x, y, z, k)
+        profile_at(x, y, z, k)
     };
     if z.is_none() {
         let (a, n, ssr) = eval(0.0);
@@ -255,7 +251,9 @@ pub fn fit_profile(x: &[f64], y: &[f64], z: Option<&[f64]>) -> ProfileFit {
         at_bound,
         convergence: Convergence {
             converged,
-            method: "profile least squares: closed form in (ln Q_ref, n), bounded golden-section search in k_Q".into(),
+            method:
+                "profile least squares: closed form in (ln Q_ref, n), bounded golden-section search in k_Q"
+                    .into(),
             reason,
             iterations,
             evaluations,
@@ -354,7 +352,11 @@ pub fn flow_ratio(exponent: f64, t1_k: f64, t2_k: f64) -> f64 {
 /// Read the CSV and fit.
 pub fn fit_file(cfg: &CaseDrainConfig) -> Result<CaseDrainFit, FitError> {
     let mut req = vec![
-        Request::new(&cfg.temperature, "absolute fluid temperature", &[Dimension::TEMPERATURE]),
+        Request::new(
+            &cfg.temperature,
+            "absolute fluid temperature",
+            &[Dimension::TEMPERATURE],
+        ),
         Request::new(&cfg.flow, "case-drain flow", &[Dimension::VOLUME_FLOW]),
     ];
     if let Some(d) = &cfg.discharge_flow {
@@ -364,8 +366,16 @@ pub fn fit_file(cfg: &CaseDrainConfig) -> Result<CaseDrainFit, FitError> {
         req.push(Request::time(t));
     }
     if let Some(l) = &cfg.loss {
-        req.push(Request::new(&l.case_temperature, "case temperature", &[Dimension::TEMPERATURE]));
-        req.push(Request::new(&l.inlet_temperature, "inlet temperature", &[Dimension::TEMPERATURE]));
+        req.push(Request::new(
+            &l.case_temperature,
+            "case temperature",
+            &[Dimension::TEMPERATURE],
+        ));
+        req.push(Request::new(
+            &l.inlet_temperature,
+            "inlet temperature",
+            &[Dimension::TEMPERATURE],
+        ));
         if let Some(p) = &l.shaft_power {
             req.push(Request::new(p, "shaft power", &[Dimension::POWER]));
         }
@@ -403,7 +413,11 @@ pub fn fit_file(cfg: &CaseDrainConfig) -> Result<CaseDrainFit, FitError> {
         x,
         x_label,
     };
-    let mut fit = fit_data(&data, cfg.reference_temperature_k, cfg.max_discharge_flow_m3_per_s)?;
+    let mut fit = fit_data(
+        &data,
+        cfg.reference_temperature_k,
+        cfg.max_discharge_flow_m3_per_s,
+    )?;
     if let Some(l) = &cfg.loss {
         fit.loss_heat = Some(loss_heat(&table, cfg, l, &data, &mut warnings)?);
     }
@@ -441,7 +455,11 @@ pub fn fit_data(
     max_discharge_flow_m3_per_s: Option<f64>,
 ) -> Result<CaseDrainFit, FitError> {
     let m = data.temperature_k.len();
-    let parameters = if data.discharge_flow_m3_per_s.is_some() { 3 } else { 2 };
+    let parameters = if data.discharge_flow_m3_per_s.is_some() {
+        3
+    } else {
+        2
+    };
     if m < parameters + 1 {
         return Err(FitError::TooFewPoints {
             file: data.file.clone(),
@@ -467,7 +485,8 @@ pub fn fit_data(
     };
     let x: Vec<f64> = data.temperature_k.iter().map(|t| (t / t_ref).ln()).collect();
     let y: Vec<f64> = data.flow_m3_per_s.iter().map(|q| q.ln()).collect();
-    let spread = x.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - x.iter().cloned().fold(f64::INFINITY, f64::min);
+    let spread =
+        x.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - x.iter().cloned().fold(f64::INFINITY, f64::min);
     if !(spread > 1e-6) {
         return Err(FitError::Degenerate {
             file: data.file.clone(),
@@ -632,39 +651,46 @@ fn loss_heat(
         Ok((0..qd.len()).map(|i| qd[i] * (pd[i] - p_in)).collect())
     };
     let need_qd = || {
-        data.discharge_flow_m3_per_s.clone().ok_or_else(|| FitError::Config {
-            what: "--discharge-pressure".into(),
-            why: "the hydraulic power Q_d (p_d - p_in) needs --discharge-flow".into(),
-        })
+        data.discharge_flow_m3_per_s
+            .clone()
+            .ok_or_else(|| FitError::Config {
+                what: "--discharge-pressure".into(),
+                why: "the hydraulic power Q_d (p_d - p_in) needs --discharge-flow".into(),
+            })
     };
-    let (p_loss, definition): (Vec<f64>, String) =
-        match (&l.shaft_power, &l.discharge_pressure, l.efficiency) {
-            (Some(s), Some(_), eff) => {
-                if eff.is_some() {
-                    warnings.push("--efficiency ignored: shaft power and discharge pressure give the loss directly".into());
-                }
-                let ph = hydraulic(&need_qd()?)?;
-                let ps = col(s);
-                (
-                    (0..ps.len()).map(|i| ps[i] - ph[i]).collect(),
-                    "P_loss = P_shaft - Q_d (p_d - p_in)".into(),
-                )
+    let (p_loss, definition): (Vec<f64>, String) = match (&l.shaft_power, &l.discharge_pressure, l.efficiency)
+    {
+        (Some(s), Some(_), eff) => {
+            if eff.is_some() {
+                warnings.push(
+                    "--efficiency ignored: shaft power and discharge pressure give the loss directly".into(),
+                );
             }
-            (Some(s), None, Some(e)) => (
-                col(s).iter().map(|p| (1.0 - e) * p).collect(),
-                format!("P_loss = (1 - eta) P_shaft, eta = {e}"),
-            ),
-            (None, Some(_), Some(e)) => (
-                hydraulic(&need_qd()?)?.iter().map(|p| p * (1.0 / e - 1.0)).collect(),
-                format!("P_loss = Q_d (p_d - p_in) (1/eta - 1), eta = {e}"),
-            ),
-            _ => {
-                return Err(FitError::Config {
-                    what: "loss-heat share".into(),
-                    why: "give --shaft-power and --discharge-pressure, or one of them with --efficiency".into(),
-                })
-            }
-        };
+            let ph = hydraulic(&need_qd()?)?;
+            let ps = col(s);
+            (
+                (0..ps.len()).map(|i| ps[i] - ph[i]).collect(),
+                "P_loss = P_shaft - Q_d (p_d - p_in)".into(),
+            )
+        }
+        (Some(s), None, Some(e)) => (
+            col(s).iter().map(|p| (1.0 - e) * p).collect(),
+            format!("P_loss = (1 - eta) P_shaft, eta = {e}"),
+        ),
+        (None, Some(_), Some(e)) => (
+            hydraulic(&need_qd()?)?
+                .iter()
+                .map(|p| p * (1.0 / e - 1.0))
+                .collect(),
+            format!("P_loss = Q_d (p_d - p_in) (1/eta - 1), eta = {e}"),
+        ),
+        _ => {
+            return Err(FitError::Config {
+                what: "loss-heat share".into(),
+                why: "give --shaft-power and --discharge-pressure, or one of them with --efficiency".into(),
+            })
+        }
+    };
     let m = p_loss.len();
     let heat: Vec<f64> = (0..m)
         .map(|i| {
@@ -674,7 +700,9 @@ fn loss_heat(
         .collect();
     let bad = p_loss.iter().filter(|p| !(**p > 0.0)).count();
     if bad > 0 {
-        warnings.push(format!("{bad} rows have a loss power <= 0 (check the power and pressure columns)"));
+        warnings.push(format!(
+            "{bad} rows have a loss power <= 0 (check the power and pressure columns)"
+        ));
     }
     let sp: f64 = p_loss.iter().sum();
     let sh: f64 = heat.iter().sum();

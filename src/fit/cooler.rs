@@ -148,8 +148,16 @@ pub fn fit_file(cfg: &CoolerConfig) -> Result<CoolerFit, FitError> {
     match &cfg.fan {
         FanPressure::Drop(c) => req.push(Request::new(c, "fan pressure drop", &[Dimension::PRESSURE])),
         FanPressure::Pair { high, low } => {
-            req.push(Request::new(high, "fan upstream pressure", &[Dimension::PRESSURE]));
-            req.push(Request::new(low, "fan downstream pressure", &[Dimension::PRESSURE]));
+            req.push(Request::new(
+                high,
+                "fan upstream pressure",
+                &[Dimension::PRESSURE],
+            ));
+            req.push(Request::new(
+                low,
+                "fan downstream pressure",
+                &[Dimension::PRESSURE],
+            ));
         }
     }
     req.push(Request::new(&cfg.flow, "cooler flow", &[Dimension::VOLUME_FLOW]));
@@ -205,14 +213,20 @@ pub fn fit_file(cfg: &CoolerConfig) -> Result<CoolerFit, FitError> {
             ));
         }
         if !(q[i] > 0.0) {
-            return Err(bad(&cfg.flow, format!("the cooler flow must be > 0, got {} m3/s", q[i])));
+            return Err(bad(
+                &cfg.flow,
+                format!("the cooler flow must be > 0, got {} m3/s", q[i]),
+            ));
         }
         if !(dp[i] >= 0.0) {
             let name = match &cfg.fan {
                 FanPressure::Drop(c) => c.clone(),
                 FanPressure::Pair { high, .. } => high.clone(),
             };
-            return Err(bad(&name, format!("the fan pressure drop must be >= 0, got {} Pa", dp[i])));
+            return Err(bad(
+                &name,
+                format!("the fan pressure drop must be >= 0, got {} Pa", dp[i]),
+            ));
         }
         let tm = 0.5 * (hot[i] + cool[i]);
         let rho_cp = cfg.fluid.density(tm) * cfg.fluid.specific_heat(tm);
@@ -224,7 +238,12 @@ pub fn fit_file(cfg: &CoolerConfig) -> Result<CoolerFit, FitError> {
         flow_m3_per_s: q,
         conductance_w_per_k: k,
     };
-    let mut fit = fit_rows(&rows, cfg.pressure_reference_pa, cfg.flow_reference_m3_per_s, cfg.area_m2)?;
+    let mut fit = fit_rows(
+        &rows,
+        cfg.pressure_reference_pa,
+        cfg.flow_reference_m3_per_s,
+        cfg.area_m2,
+    )?;
     fit.fluid = cfg.fluid.description.clone();
     warnings.append(&mut fit.warnings);
     fit.warnings = warnings;
@@ -233,7 +252,12 @@ pub fn fit_file(cfg: &CoolerConfig) -> Result<CoolerFit, FitError> {
 }
 
 /// Fit `k = a x1 + b x2` (NNLS) to rows in SI.
-pub fn fit_rows(rows: &CoolerRows, dp_ref: f64, q_ref: f64, area_m2: Option<f64>) -> Result<CoolerFit, FitError> {
+pub fn fit_rows(
+    rows: &CoolerRows,
+    dp_ref: f64,
+    q_ref: f64,
+    area_m2: Option<f64>,
+) -> Result<CoolerFit, FitError> {
     for (what, v) in [("--pressure-reference", dp_ref), ("--flow-reference", q_ref)] {
         if !(v > 0.0) {
             return Err(FitError::Config {
@@ -257,7 +281,11 @@ pub fn fit_rows(rows: &CoolerRows, dp_ref: f64, q_ref: f64, area_m2: Option<f64>
     if let Some(i) = (0..m).find(|&i| !(y[i] > 0.0)) {
         return Err(FitError::Degenerate {
             file: rows.file.clone(),
-            why: format!("row {} has a measured conductance {} W/K <= 0 (T_cool above T_hot?)", i + 1, y[i]),
+            why: format!(
+                "row {} has a measured conductance {} W/K <= 0 (T_cool above T_hot?)",
+                i + 1,
+                y[i]
+            ),
         });
     }
     // Relative residuals (k_i − k̂_i)/k_i: the heat-balance error scales with the heat rejected.
@@ -328,7 +356,9 @@ pub fn fit_rows(rows: &CoolerRows, dp_ref: f64, q_ref: f64, area_m2: Option<f64>
     let mean_k = mean(y);
     Ok(CoolerFit {
         file: rows.file.clone(),
-        model: format!("k = a dp_fan/{dp_ref} Pa + b Q/{q_ref} m3/s (NNLS on relative residuals, no intercept)"),
+        model: format!(
+            "k = a dp_fan/{dp_ref} Pa + b Q/{q_ref} m3/s (NNLS on relative residuals, no intercept)"
+        ),
         a_w_per_k: est[0].value,
         a_w_per_k_ci95: est[0].ci95,
         a_w_per_k_standard_error: est[0].standard_error,

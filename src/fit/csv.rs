@@ -146,7 +146,9 @@ pub enum CsvError {
         available: String,
     },
     /// Two header cells have the same name.
-    #[error("{file}: line {line}: column '{name}' appears twice in the header (columns {first} and {second})")]
+    #[error(
+        "{file}: line {line}: column '{name}' appears twice in the header (columns {first} and {second})"
+    )]
     DuplicateColumn {
         /// file
         file: PathBuf,
@@ -387,7 +389,13 @@ pub fn parse(text: &str, file: &Path, requests: &[Request]) -> Result<Table, Csv
     }
     let available = names
         .iter()
-        .map(|(n, u)| if u.is_empty() { n.clone() } else { format!("{n} [{u}]") })
+        .map(|(n, u)| {
+            if u.is_empty() {
+                n.clone()
+            } else {
+                format!("{n} [{u}]")
+            }
+        })
         .collect::<Vec<_>>()
         .join(", ");
     let mut columns = Vec::with_capacity(requests.len());

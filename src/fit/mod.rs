@@ -24,6 +24,10 @@
 //! println!("n = {:.2} in {:?}", fit.case_drain_exponent, fit.case_drain_exponent_ci95);
 //! ```
 
+// The errors carry file, line, column, column name and the offending text, built once on a cold
+// path: their size (under 200 bytes) costs nothing, and boxing would hide the variants from `matches!`.
+#![allow(clippy::result_large_err)]
+
 pub mod case_drain;
 pub mod cooler;
 pub mod csv;
@@ -159,7 +163,9 @@ pub fn check_absolute_temperature(table: &csv::Table, col: &csv::Column) -> Resu
     let (lo, hi) = col
         .values
         .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(*v), b.max(*v)));
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
     let raw_lo = col.unit.from_si(lo);
     let raw_hi = col.unit.from_si(hi);
     if lo < MIN_PLAUSIBLE_FLUID_K {

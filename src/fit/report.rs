@@ -25,7 +25,13 @@ fn warnings_block(out: &mut String, w: &[String]) {
 pub fn case_drain_summary(f: &CaseDrainFit) -> String {
     const GPM: f64 = 6.309_019_64e-5;
     let mut s = String::new();
-    let _ = writeln!(s, "{}: case-drain law {} ({} points)", f.file.display(), f.model, f.quality.points);
+    let _ = writeln!(
+        s,
+        "{}: case-drain law {} ({} points)",
+        f.file.display(),
+        f.model,
+        f.quality.points
+    );
     let _ = writeln!(
         s,
         "  exponent n            {:.4}  95 % {}",
@@ -51,7 +57,11 @@ pub fn case_drain_summary(f: &CaseDrainFit) -> String {
             "  k_Q                   {:.4}  95 % {}{}  (Q_d,max = {:.4e} m3/s)",
             f.discharge_flow_coefficient,
             ci(f.discharge_flow_coefficient_ci95, 1.0, 4),
-            if f.discharge_flow_coefficient_at_bound { " (on bound 0)" } else { "" },
+            if f.discharge_flow_coefficient_at_bound {
+                " (on bound 0)"
+            } else {
+                ""
+            },
             q
         );
     }
@@ -100,7 +110,10 @@ pub fn thermal_mass_summary(f: &ThermalMassFit) -> String {
             let _ = writeln!(s, "  C                     {:.1} J/K  95 % {}", c, ci(cc, 1.0, 1));
         }
         _ => {
-            let _ = writeln!(s, "  C                     not identifiable from a temperature alone");
+            let _ = writeln!(
+                s,
+                "  C                     not identifiable from a temperature alone"
+            );
         }
     }
     if let (Some(u), Some(uc)) = (f.conductance_w_per_k, f.conductance_w_per_k_ci95) {
@@ -158,7 +171,13 @@ pub fn thermal_mass_summary(f: &ThermalMassFit) -> String {
 /// Cooler summary.
 pub fn cooler_summary(f: &CoolerFit) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "{}: {} ({} points)", f.file.display(), f.model, f.quality.points);
+    let _ = writeln!(
+        s,
+        "{}: {} ({} points)",
+        f.file.display(),
+        f.model,
+        f.quality.points
+    );
     let _ = writeln!(
         s,
         "  a                     {:.3} W/K  95 % {}{}",
@@ -302,11 +321,19 @@ pub fn thermal_mass_plots(f: &ThermalMassFit, dir: &Path, stem: &str) -> Result<
 /// Cooler plots (against row).
 pub fn cooler_plots(f: &CoolerFit, dir: &Path, stem: &str) -> Result<Vec<PathBuf>, PlotError> {
     let x: Vec<f64> = (0..f.plot_measured.len()).map(|i| i as f64).collect();
-    let res: Vec<f64> = f.plot_measured.iter().zip(&f.plot_fitted).map(|(a, b)| a - b).collect();
+    let res: Vec<f64> = f
+        .plot_measured
+        .iter()
+        .zip(&f.plot_fitted)
+        .map(|(a, b)| a - b)
+        .collect();
     fit_and_residuals(
         dir,
         stem,
-        &format!("{stem}: cooler k, a = {:.2}, b = {:.2} W/K", f.a_w_per_k, f.b_w_per_k),
+        &format!(
+            "{stem}: cooler k, a = {:.2}, b = {:.2} W/K",
+            f.a_w_per_k, f.b_w_per_k
+        ),
         "data row",
         "k [W/K]",
         &x,
@@ -317,7 +344,13 @@ pub fn cooler_plots(f: &CoolerFit, dir: &Path, stem: &str) -> Result<Vec<PathBuf
     )
 }
 
-fn provenance(fit: &str, file: &Path, comments: &[String], q: &super::Quality, warnings: &[String]) -> FitProvenance {
+fn provenance(
+    fit: &str,
+    file: &Path,
+    comments: &[String],
+    q: &super::Quality,
+    warnings: &[String],
+) -> FitProvenance {
     FitProvenance {
         lumpkit_version: crate::VERSION.into(),
         fit: fit.into(),

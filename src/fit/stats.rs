@@ -269,7 +269,12 @@ mod tests {
     #[test]
     fn t_quantiles_match_tables() {
         // Standard t tables (e.g. NIST/SEMATECH e-Handbook 1.3.6.7.2), two-sided 95 %.
-        for (nu, t) in [(1.0, 12.706_204_7), (2.0, 4.302_652_7), (5.0, 2.570_581_8), (30.0, 2.042_272_5)] {
+        for (nu, t) in [
+            (1.0, 12.706_204_7),
+            (2.0, 4.302_652_7),
+            (5.0, 2.570_581_8),
+            (30.0, 2.042_272_5),
+        ] {
             assert!((student_t_quantile(0.975, nu) - t).abs() < 1e-6, "{nu}");
         }
         // Large nu: the normal quantile 1.959964.

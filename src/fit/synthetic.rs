@@ -144,7 +144,8 @@ pub fn case_drain_v15(rng: &mut Rng, n: usize) -> CaseDrainData {
         let mut t_case = t_true + 10.0;
         for _ in 0..20 {
             let tm = 0.5 * (t_true + t_case);
-            t_case = t_true + tr.loss_heat_share * loss / (fluid.density(tm) * fluid.specific_heat(tm) * q_true);
+            t_case =
+                t_true + tr.loss_heat_share * loss / (fluid.density(tm) * fluid.specific_heat(tm) * q_true);
         }
         d.time_s.push(i as f64);
         d.temperature_k.push(t_meas);

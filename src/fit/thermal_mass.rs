@@ -275,7 +275,11 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
     // The c_p-off column must have the heat column's dimension: read the heat column's unit
     // first via a permissive request, then check.
     if let Some(CpOff::Column(c)) = &cfg.cp_off {
-        req.push(Request::new(c, "c_p-off heat", &[Dimension::POWER, Dimension::ENERGY]));
+        req.push(Request::new(
+            c,
+            "c_p-off heat",
+            &[Dimension::POWER, Dimension::ENERGY],
+        ));
     }
     let table = read(&cfg.data, &req)?;
     let get = |n: &str| table.column(n).map(|c| c.values.clone()).unwrap_or_default();
@@ -296,7 +300,10 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
                 why: "a c_p-off heat is subtracted from a heat column; the observation here is a metal temperature".into(),
             });
         }
-        let heat_dim = obs_col.as_ref().map(|c| c.unit.dimension).unwrap_or(Dimension::ENERGY);
+        let heat_dim = obs_col
+            .as_ref()
+            .map(|c| c.unit.dimension)
+            .unwrap_or(Dimension::ENERGY);
         let (values, label) = match cp {
             CpOff::Column(c) => {
                 let col = table.column(c).cloned();
@@ -316,10 +323,17 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
                 }
                 (get(c), format!("column '{c}'"))
             }
-            CpOff::File { path, time: tn, column } => {
+            CpOff::File {
+                path,
+                time: tn,
+                column,
+            } => {
                 let other = read(
                     path,
-                    &[Request::time(tn), Request::new(column, "c_p-off heat", &[heat_dim])],
+                    &[
+                        Request::time(tn),
+                        Request::new(column, "c_p-off heat", &[heat_dim]),
+                    ],
                 )?;
                 let ot = other.column(tn).map(|c| c.values.clone()).unwrap_or_default();
                 let ov = other.column(column).map(|c| c.values.clone()).unwrap_or_default();
@@ -341,7 +355,10 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
                     };
                     v.push(x);
                 }
-                (v, format!("column '{column}' of {} (interpolated)", path.display()))
+                (
+                    v,
+                    format!("column '{column}' of {} (interpolated)", path.display()),
+                )
             }
         };
         for (o, c) in observed.iter_mut().zip(&values) {
@@ -372,7 +389,10 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
             why: format!("must be > 0, got {window}"),
         });
     }
-    let keep = time.iter().take_while(|t| **t - t0 <= window * (1.0 + 1e-12)).count();
+    let keep = time
+        .iter()
+        .take_while(|t| **t - t0 <= window * (1.0 + 1e-12))
+        .count();
     if cfg.window_s.is_some() && time[time.len() - 1] - t0 < window * (1.0 - 1e-9) {
         warnings.push(format!(
             "the record ({} s) is shorter than the window {window} s",
@@ -404,10 +424,7 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
             g.sort_by(f64::total_cmp);
             g.dedup();
             let gf: Vec<f64> = g.iter().map(|t| ramp_value(f, *t)).collect();
-            let idx: Vec<usize> = time
-                .iter()
-                .map(|t| g.partition_point(|x| x < t))
-                .collect();
+            let idx: Vec<usize> = time.iter().map(|t| g.partition_point(|x| x < t)).collect();
             let rate = if *duration_s > 0.0 {
                 Some((to_k - from_k) / duration_s)
             } else {
@@ -512,12 +529,21 @@ pub fn fit_series(s: &LumpSeries, body_j_per_k: Option<f64>) -> Result<ThermalMa
         let tau = (lo + (hi - lo) * j as f64 / 60.0).exp();
         let basis = predict(s, 1.0, 1.0 / tau, tau);
         let (c, ssr) = if temperature_only {
-            (1.0, basis.iter().zip(&y).map(|(b, v)| (b - v).powi(2)).sum::<f64>())
+            (
+                1.0,
+                basis.iter().zip(&y).map(|(b, v)| (b - v).powi(2)).sum::<f64>(),
+            )
         } else {
             let bb: f64 = basis.iter().map(|b| b * b).sum();
             let by: f64 = basis.iter().zip(&y).map(|(b, v)| b * v).sum();
             let c = if bb > 0.0 { by / bb } else { 0.0 };
-            (c, y.iter().zip(&basis).map(|(v, b)| (v - c * b).powi(2)).sum::<f64>())
+            (
+                c,
+                y.iter()
+                    .zip(&basis)
+                    .map(|(v, b)| (v - c * b).powi(2))
+                    .sum::<f64>(),
+            )
         };
         if ssr < best.0 && (temperature_only || c > 0.0) {
             best = (ssr, tau, c);
@@ -584,11 +610,16 @@ pub fn fit_series(s: &LumpSeries, body_j_per_k: Option<f64>) -> Result<ThermalMa
             .as_ref()
             .map(|c| c[(0, 0)] + c[(1, 1)] - 2.0 * c[(0, 1)])
             .unwrap_or(f64::NAN);
-        (Some(c), Some(ua), Estimate::log(lm.x[0] - lm.x[1], v.max(0.0).sqrt(), t))
+        (
+            Some(c),
+            Some(ua),
+            Estimate::log(lm.x[0] - lm.x[1], v.max(0.0).sqrt(), t),
+        )
     };
     if temperature_only {
         warnings.push(
-            "a metal temperature alone fixes only the time constant C/UA; give a heat column for C and UA".into(),
+            "a metal temperature alone fixes only the time constant C/UA; give a heat column for C and UA"
+                .into(),
         );
     }
     if tau_est.value > 10.0 * span {
@@ -669,7 +700,12 @@ pub fn fit_series(s: &LumpSeries, body_j_per_k: Option<f64>) -> Result<ThermalMa
 }
 
 /// Build a [`LumpSeries`] from arrays (time, fluid temperature at the rows, observation).
-pub fn series_from_arrays(time_s: &[f64], fluid_k: &[f64], observed: &[f64], kind: ObservationKind) -> LumpSeries {
+pub fn series_from_arrays(
+    time_s: &[f64],
+    fluid_k: &[f64],
+    observed: &[f64],
+    kind: ObservationKind,
+) -> LumpSeries {
     LumpSeries {
         file: PathBuf::from("<arrays>"),
         time_s: time_s.to_vec(),
