@@ -143,3 +143,52 @@ fn cli_cooler_json_keys() {
         assert!(!v[key].is_null(), "{key}");
     }
 }
+
+#[test]
+fn shipped_fragments_read_back_and_merge_into_a_lump_file() {
+    use lumpkit::lumpfile::{LumpFile, LumpFragment};
+    let mut frags = Vec::new();
+    for name in [
+        "case_drain",
+        "cooler",
+        "lump_ramp_v17",
+        "actuator_static",
+        "reservoir",
+    ] {
+        let p = format!("fits/{name}.lump.toml");
+        frags.push(LumpFragment::read(std::path::Path::new(&p)).unwrap_or_else(|e| panic!("{p}: {e}")));
+    }
+    // The cooler fragment holds the V4 recovery of the shipped data (±2 %, PHYSICS.md V4).
+    let c = frags[1].cooler.as_ref().unwrap();
+    assert!((c.a_w_per_k / A - 1.0).abs() <= 0.02 && (c.b_w_per_k / B - 1.0).abs() <= 0.02);
+    // A minimal component lump file takes every fragment's sections.
+    let text = r#"
+schema = "lumpkit-lump-1"
+nodes = []
+links = []
+ties = []
+[component]
+name = "pump"
+material = "aluminium-6061"
+reference_temperature_k = 288.7
+body_capacitance_j_per_k = 8100.0
+mass_kg = 9.0
+capacitance_scaling = "none"
+[provenance]
+lumpkit_version = "0.1.0"
+mesh = "none"
+mesh_hash = "none"
+spec = "none"
+max_error_fitted = 0.0
+max_error_held_out = 0.0
+energy_residual_relative = 0.0
+"#;
+    let mut lf: LumpFile = toml::from_str(text).unwrap();
+    for f in &frags {
+        lf.merge(f);
+    }
+    assert!(lf.case_drain.is_some() && lf.cooler.is_some());
+    assert_eq!(lf.effective_mass.len(), 2, "states 'static' (twice: replaced) and 'flight'");
+    let back: LumpFile = toml::from_str(&toml::to_string(&lf).unwrap()).unwrap();
+    assert_eq!(back, lf);
+}
