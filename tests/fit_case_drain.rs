@@ -221,3 +221,40 @@ fn cli_json_has_the_issue_keys_and_out_writes_a_readable_fragment() {
     let r = law.flow(synthetic::T_250F_K, 0.0) / law.flow(T_60F_K, 0.0);
     assert!((r / flow_ratio(law.exponent, T_60F_K, synthetic::T_250F_K) - 1.0).abs() < 1e-12);
 }
+
+#[test]
+fn a_fit_that_does_not_converge_says_so_and_exits_non_zero() {
+    // Case-drain flow proportional to the discharge flow: g = 1 + k_Q Q_d/Q_max wants k_Q -> inf,
+    // which runs into the search bound: not converged, no fragment, exit 1.
+    let mut text = String::from("T [K],Q [gpm],Qd [gpm]\n");
+    for i in 0..50 {
+        let t = 300.0 + 2.0 * i as f64;
+        let qd = 0.001 + (i % 10) as f64 * 2.0;
+        text += &format!("{t},{},{qd}\n", 1e-3 * (t / 300.0f64).powf(4.0) * qd);
+    }
+    let p = tmp("proportional_to_discharge.csv", &text);
+    let mut cfg = CaseDrainConfig::new(p.clone(), "T", "Q");
+    cfg.discharge_flow = Some("Qd".into());
+    let f = fit_file(&cfg).unwrap();
+    assert!(!f.convergence.converged && f.warnings.iter().any(|w| w.contains("did not converge")));
+    let frag = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("never_written.lump.toml");
+    let _ = std::fs::remove_file(&frag);
+    let out = Command::new(env!("CARGO_BIN_EXE_lumpkit"))
+        .args(["fit", "case-drain"])
+        .arg(&p)
+        .args([
+            "--temperature",
+            "T",
+            "--flow",
+            "Q",
+            "--discharge-flow",
+            "Qd",
+            "--out",
+        ])
+        .arg(&frag)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("did not converge"));
+    assert!(!frag.exists());
+}

@@ -188,7 +188,11 @@ energy_residual_relative = 0.0
         lf.merge(f);
     }
     assert!(lf.case_drain.is_some() && lf.cooler.is_some());
-    assert_eq!(lf.effective_mass.len(), 2, "states 'static' (twice: replaced) and 'flight'");
+    assert_eq!(
+        lf.effective_mass.len(),
+        2,
+        "states 'static' (twice: replaced) and 'flight'"
+    );
     let back: LumpFile = toml::from_str(&toml::to_string(&lf).unwrap()).unwrap();
     assert_eq!(back, lf);
 }

@@ -209,3 +209,42 @@ fn cli_thermal_mass_json_and_fragment() {
     let frag = lumpkit::lumpfile::LumpFragment::read(&out_file).unwrap();
     assert_eq!(frag.effective_mass[0].window_s, 480.0);
 }
+
+#[test]
+fn a_step_given_by_flags_is_a_step() {
+    // Fluid steps 60 -> 250 °F at t = 0 (and, second case, at t = 100 s): the lump's heat is
+    // C ΔT (1 − e^{−(t − t_s)/τ}) (analytic), with the V17 lump.
+    let (c, ua) = (1972.0, 20.0);
+    let dt = T_250F_K - T_60F_K;
+    for start in [0.0, 100.0] {
+        let mut text = String::from("t [s],E [J]\n");
+        for i in 0..=120 {
+            let t = 5.0 * i as f64;
+            let e = if t >= start {
+                c * dt * (1.0 - (-(t - start) * ua / c).exp())
+            } else {
+                0.0
+            };
+            text += &format!("{t},{e}\n");
+        }
+        let p = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("step_{start}.csv"));
+        std::fs::write(&p, text).unwrap();
+        let mut k = cfg(p.to_str().unwrap(), "E");
+        k.fluid = FluidInput::Ramp {
+            from_k: T_60F_K,
+            to_k: T_250F_K,
+            duration_s: 0.0,
+            start_s: start,
+        };
+        let f = fit_file(&k).unwrap();
+        assert!(
+            (f.capacitance_j_per_k.unwrap() / c - 1.0).abs() < 1e-5,
+            "{start}: {:?}",
+            f.capacitance_j_per_k
+        );
+        assert!(
+            (f.conductance_w_per_k.unwrap() / ua - 1.0).abs() < 1e-5,
+            "{start}"
+        );
+    }
+}

@@ -393,13 +393,19 @@ pub fn thermal_mass_fragment(f: &ThermalMassFit) -> Result<LumpFragment, FitErro
             why: "a lump fragment needs C and UA, which a metal temperature alone does not give; fit a heat column".into(),
         });
     };
+    let Some(fraction) = f.effective_mass_fraction else {
+        return Err(FitError::Config {
+            what: "--out".into(),
+            why: "the lump fragment's effective_mass.fraction needs the body: give --mass and --cp".into(),
+        });
+    };
     Ok(LumpFragment {
         schema: SCHEMA.into(),
         fragment: "thermal-mass".into(),
         effective_mass: vec![EffectiveMass {
             state: f.state.clone(),
             flowing: f.flowing.clone(),
-            fraction: f.effective_mass_fraction.unwrap_or(f64::NAN),
+            fraction,
             capacitance_j_per_k: c,
             conductance_w_per_k: ua,
             window_s: f.window_s,

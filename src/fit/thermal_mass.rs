@@ -5,7 +5,8 @@
 //! (a CSV column, piecewise linear between rows, or a step or ramp given by flags):
 //!
 //! ```text
-//! C dT/dt = UA (T_f − T),   T(t0) = T_f(t0) (or the first metal temperature when one is given)
+//! C dT/dt = UA (T_f − T),   T(t0) = the fluid's value at t0 before any step there
+//!                            (or the first metal temperature when one is given)
 //! on a segment where T_f = T_f,k + r (t − t_k), with τ = C/UA, exactly (no time stepping):
 //! T(t) = T_f(t) − r τ + (T(t_k) − T_f,k + r τ) e^{−(t − t_k)/τ}
 //! ```
@@ -33,13 +34,19 @@ use serde::Serialize;
 use std::path::PathBuf;
 
 /// Metal temperature of a lump with time constant `tau` at `times`, driven by the fluid
-/// temperature `tf` (piecewise linear between the same times), starting from `t0_k`. Exact.
+/// temperature `tf` (piecewise linear between the same times; two equal times make a step),
+/// starting from `t0_k`. Exact.
 pub fn metal_temperature(times: &[f64], tf: &[f64], tau: f64, t0_k: f64) -> Vec<f64> {
     let mut out = Vec::with_capacity(times.len());
     let mut t = t0_k;
     out.push(t);
     for k in 1..times.len() {
         let dt = times[k] - times[k - 1];
+        if dt <= 0.0 {
+            // A step of the fluid (two grid points at one time): the metal does not jump.
+            out.push(t);
+            continue;
+        }
         let r = (tf[k] - tf[k - 1]) / dt;
         let e = (-dt / tau).exp();
         t = tf[k] - r * tau + (t - tf[k - 1] + r * tau) * e;
@@ -147,6 +154,9 @@ pub struct LumpSeries {
     pub row_in_grid: Vec<usize>,
     /// Ramp rate for the asymptotic lag (K/s), if the input is a ramp.
     pub ramp_rate_k_per_s: Option<f64>,
+    /// Metal temperature at the first row (K): the fluid's before any step, or the first
+    /// measured metal temperature.
+    pub initial_k: f64,
 }
 
 /// The thermal-mass fit.
@@ -401,13 +411,15 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
     }
     let time = &time[..keep];
     let observed = &observed[..keep];
-    // Integration grid: the rows plus the ramp's corners inside the window.
-    let (grid, grid_fluid, row_in_grid, ramp_rate) = match &cfg.fluid {
+    // Integration grid: the rows plus the ramp's corners inside the window; a step is two grid
+    // points at its time (before, after), and a row at that time sees the value after.
+    let (grid, grid_fluid, row_in_grid, ramp_rate, initial) = match &cfg.fluid {
         FluidInput::Column(_) => (
             time.to_vec(),
             fluid_at_rows[..keep].to_vec(),
             (0..keep).collect::<Vec<_>>(),
             None,
+            fluid_at_rows[0],
         ),
         f @ FluidInput::Ramp {
             from_k,
@@ -415,22 +427,44 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
             duration_s,
             start_s,
         } => {
-            let mut g = time.to_vec();
-            for c in [*start_s, start_s + duration_s] {
-                if c > time[0] && c < time[keep - 1] {
-                    g.push(c);
+            // (time, 0 = before a step / 1 = at or after, value)
+            let mut g: Vec<(f64, u8, f64)> = time.iter().map(|t| (*t, 1, ramp_value(f, *t))).collect();
+            let (t_first, t_last) = (time[0], time[keep - 1]);
+            if *duration_s > 0.0 {
+                for c in [*start_s, start_s + duration_s] {
+                    if c > t_first && c < t_last {
+                        g.push((c, 1, ramp_value(f, c)));
+                    }
                 }
+            } else if *start_s >= t_first && *start_s <= t_last {
+                if *start_s > t_first {
+                    g.push((*start_s, 0, *from_k));
+                }
+                g.push((*start_s, 1, *to_k));
             }
-            g.sort_by(f64::total_cmp);
-            g.dedup();
-            let gf: Vec<f64> = g.iter().map(|t| ramp_value(f, *t)).collect();
-            let idx: Vec<usize> = time.iter().map(|t| g.partition_point(|x| x < t)).collect();
+            g.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            g.dedup_by(|a, b| a.0 == b.0 && a.1 == b.1);
+            let idx: Vec<usize> = time
+                .iter()
+                .map(|t| g.partition_point(|x| x.0 <= *t).saturating_sub(1))
+                .collect();
             let rate = if *duration_s > 0.0 {
                 Some((to_k - from_k) / duration_s)
             } else {
                 None
             };
-            (g, gf, idx, rate)
+            let initial = if *start_s >= t_first {
+                *from_k
+            } else {
+                ramp_value(f, t_first)
+            };
+            (
+                g.iter().map(|x| x.0).collect::<Vec<_>>(),
+                g.iter().map(|x| x.2).collect::<Vec<_>>(),
+                idx,
+                rate,
+                initial,
+            )
         }
     };
     let series = LumpSeries {
@@ -442,6 +476,11 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
         grid_fluid_k: grid_fluid,
         row_in_grid,
         ramp_rate_k_per_s: ramp_rate,
+        initial_k: if kind == ObservationKind::MetalTemperature {
+            observed[0]
+        } else {
+            initial
+        },
     };
     let body = match (cfg.mass_kg, cfg.specific_heat_j_per_kg_k) {
         (Some(m), Some(c)) => {
@@ -474,11 +513,7 @@ pub fn fit_file(cfg: &ThermalMassConfig) -> Result<ThermalMassFit, FitError> {
 
 /// Model prediction at the rows for (C, UA) (or τ alone for a metal temperature).
 fn predict(s: &LumpSeries, c: f64, ua: f64, tau: f64) -> Vec<f64> {
-    let t_start = if s.kind == ObservationKind::MetalTemperature {
-        s.observed[0]
-    } else {
-        s.grid_fluid_k[0]
-    };
+    let t_start = s.initial_k;
     let tm = metal_temperature(&s.grid_s, &s.grid_fluid_k, tau, t_start);
     s.row_in_grid
         .iter()
@@ -511,6 +546,7 @@ pub fn fit_series(s: &LumpSeries, body_j_per_k: Option<f64>) -> Result<ThermalMa
     let span = s.time_s[m - 1] - s.time_s[0];
     let fluid_swing = s.grid_fluid_k.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
         - s.grid_fluid_k.iter().cloned().fold(f64::INFINITY, f64::min);
+    let fluid_swing = fluid_swing.max((s.grid_fluid_k[0] - s.initial_k).abs());
     if !(fluid_swing > 0.0) {
         return Err(FitError::Degenerate {
             file: s.file.clone(),
@@ -644,11 +680,7 @@ pub fn fit_series(s: &LumpSeries, body_j_per_k: Option<f64>) -> Result<ThermalMa
         ObservationKind::MetalTemperature => "K",
     };
     let frac = |e: &Estimate| body_j_per_k.map(|b| (e.value / b, [e.ci95[0] / b, e.ci95[1] / b]));
-    let t_start = if temperature_only {
-        s.observed[0]
-    } else {
-        s.grid_fluid_k[0]
-    };
+    let t_start = s.initial_k;
     let fluid_end = s.grid_fluid_k[s.grid_fluid_k.len() - 1];
     if !lm.converged {
         warnings.push(format!("the fit did not converge: {}", lm.reason));
@@ -715,5 +747,10 @@ pub fn series_from_arrays(
         grid_fluid_k: fluid_k.to_vec(),
         row_in_grid: (0..time_s.len()).collect(),
         ramp_rate_k_per_s: None,
+        initial_k: if kind == ObservationKind::MetalTemperature {
+            observed[0]
+        } else {
+            fluid_k[0]
+        },
     }
 }
