@@ -1,7 +1,9 @@
 //! The CSV reader of `lumpkit fit`: a header row whose cells carry their unit in brackets
 //! (`t [s]`, `T_case [degF]`, `Q_cd [gpm]`, `q [BTU/hr]`, `p [psig]`), converted once to SI.
 //!
-//! Blank lines and lines starting with `#` are skipped anywhere (the `#` lines are kept as
+//! Cells are separated by commas (no quoting of commas inside a cell; surrounding quotes are
+//! stripped), CRLF line ends and a UTF-8 byte-order mark are accepted. Blank lines and lines
+//! starting with `#` are skipped anywhere (the `#` lines are kept as
 //! [`Table::comments`]); the first other line is the header. Columns are asked for by their
 //! header name without the bracketed unit, each with the dimensions it may have, so a
 //! temperature unit on a flow column is an error that names the column. Only the requested
@@ -349,6 +351,8 @@ pub fn read(path: &Path, requests: &[Request]) -> Result<Table, CsvError> {
 /// Parse CSV text (`file` is used in messages).
 pub fn parse(text: &str, file: &Path, requests: &[Request]) -> Result<Table, CsvError> {
     let f = || file.to_path_buf();
+    // A byte-order mark (spreadsheet exports) is not part of the first header name.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut comments = Vec::new();
     let mut lines = text.lines().enumerate();
     // Header: the first line that is not blank or a comment.
@@ -556,5 +560,13 @@ mod tests {
         assert!((t.column("Q").unwrap().values[1] - 2.0 * 6.309_02e-5).abs() < 1e-9);
         assert!((t.column("q").unwrap().values[0] - 1000.0).abs() < 0.01);
         assert!((t.column("p").unwrap().values[1] - (101_325.0 + 14.7 * 6894.757)).abs() < 0.01);
+        // Byte-order mark and CRLF, as spreadsheets write them.
+        let t = parse(
+            "\u{feff}t [min],\"x [K]\"\r\n1,\"300\"\r\n",
+            Path::new("b.csv"),
+            &[Request::time("t")],
+        )
+        .unwrap();
+        assert_eq!(t.column("t").unwrap().values, vec![60.0]);
     }
 }
