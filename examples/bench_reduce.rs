@@ -113,7 +113,12 @@ fn main() {
     let read_s = t.elapsed().as_secs_f64();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
     // Fill of the Cholesky factor under both orderings (fresh patterns: the symbolic analysis is
-    // cached per pattern). Triangular-solve work is proportional to it.
+    // cached per pattern), and the time of one numeric factorization and of 10 solves with 7
+    // right-hand sides (a transient step of the reduction) on K + M/dt.
+    let disc = lumpkit::fem::Discretization::new(&mesh);
+    let mut values = vec![0.0; disc.pattern.nnz()];
+    disc.add_stiffness(&vec![167.0; mesh.tets.len()], &mut values);
+    disc.add_mass(&vec![2.4e6; mesh.tets.len()], 1.0 / 5.0, &mut values);
     for ordering in [Ordering::Amd, Ordering::NestedDissection] {
         let pattern = std::sync::Arc::new(lumpkit::fem::build_pattern(&mesh));
         let t = Instant::now();
@@ -122,15 +127,34 @@ fn main() {
             ordering,
             ..Default::default()
         };
-        match Solver::new(pattern, settings) {
-            Ok(s) => println!(
-                "  ordering {:<18} nnz(L) {:>12}  symbolic {:.2} s",
-                format!("{ordering:?}"),
-                s.stats.factor_nnz,
-                t.elapsed().as_secs_f64()
-            ),
-            Err(e) => println!("  ordering {ordering:?}: {e}"),
+        let mut solver = match Solver::new(pattern, settings) {
+            Ok(s) => s,
+            Err(e) => {
+                println!("  ordering {ordering:?}: {e}");
+                continue;
+            }
+        };
+        let symbolic_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let Ok(f) = solver.factor(&values) else {
+            println!("  ordering {ordering:?}: factorization failed");
+            continue;
+        };
+        let factor_s = t.elapsed().as_secs_f64();
+        let n = mesh.nodes.len();
+        let mut rhs = vec![1.0; 7 * n];
+        let t = Instant::now();
+        for _ in 0..10 {
+            let _ = solver.solve(&f, &mut rhs, 7, None);
         }
+        println!(
+            "  ordering {:<18} nnz(L) {:>11}  symbolic {:.2} s  numeric {:.2} s  10 x 7-rhs solves {:.2} s",
+            format!("{ordering:?}"),
+            solver.stats.factor_nnz,
+            symbolic_s,
+            factor_s,
+            t.elapsed().as_secs_f64()
+        );
     }
     let t = Instant::now();
     let red = match lumpkit::reduce::reduce(&mesh, &spec, &mut NoProgress) {

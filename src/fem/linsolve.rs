@@ -261,7 +261,13 @@ impl Solver {
         let t = std::time::Instant::now();
         let p = &self.pattern;
         let a = SymbolicSparseColMatRef::new_checked(p.n, p.n, &p.col_ptr, None, &p.row_idx);
-        let nd = match (&p.coordinates, self.settings.ordering) {
+        let ordering = match std::env::var("LUMPKIT_ORDERING").as_deref() {
+            // Benchmark aid: force an ordering for every solver of the process.
+            Ok("amd") => Ordering::Amd,
+            Ok("nd") => Ordering::NestedDissection,
+            _ => self.settings.ordering,
+        };
+        let nd = match (&p.coordinates, ordering) {
             (Some(c), Ordering::NestedDissection) => Some(c),
             (Some(c), Ordering::Auto) if p.n >= NESTED_DISSECTION_MIN_NODES => Some(c),
             _ => None,
