@@ -123,6 +123,9 @@ where
     )
 }
 
+/// Jacobian columns computed by one thread: (column index, values).
+type Columns = Vec<(usize, Vec<f64>)>;
+
 /// As [`levenberg_marquardt`], with the Jacobian's columns evaluated on `threads` threads
 /// (`f` must then be shareable between threads).
 pub fn levenberg_marquardt_parallel<E, F>(
@@ -140,7 +143,7 @@ where
     let threads = threads.max(1);
     let jac_fn = |x: &[f64], r: &[f64], jac: &mut Mat<f64>| -> Result<usize, E> {
         let n = x.len();
-        let cols: Vec<Result<Vec<(usize, Vec<f64>)>, E>> = std::thread::scope(|s| {
+        let cols: Vec<Result<Columns, E>> = std::thread::scope(|s| {
             let handles: Vec<_> = (0..threads)
                 .map(|t| {
                     let f = &f;
