@@ -173,6 +173,16 @@ pub struct Provenance {
     pub max_error_fitted: f64,
     /// Worst held-out error.
     pub max_error_held_out: f64,
+    /// Worst fitted error with each curve's denominator floored at `coupling_floor` of its
+    /// input's largest response (the judged error; see `reduce::fit::FitOptions`).
+    #[serde(default)]
+    pub max_error_fitted_floored: f64,
+    /// The same on the held-out patterns.
+    #[serde(default)]
+    pub max_error_held_out_floored: f64,
+    /// The floor (fraction of each input's largest response).
+    #[serde(default)]
+    pub coupling_floor: f64,
     /// Energy residual of the FEM runs.
     pub energy_residual_relative: f64,
 }
@@ -540,6 +550,9 @@ pub fn from_reduction(r: &ReduceResult, bound: &BoundReduce, spec: &ReduceSpec) 
             spec: spec.file.display().to_string(),
             max_error_fitted: r.max_error_fitted,
             max_error_held_out: r.max_error_held_out,
+            max_error_fitted_floored: r.max_error_fitted_floored,
+            max_error_held_out_floored: r.max_error_held_out_floored,
+            coupling_floor: r.coupling_floor,
             energy_residual_relative: r.energy_residual_relative,
         },
         case_drain: None,

@@ -36,6 +36,12 @@ pub struct LmOptions {
     pub initial_damping: f64,
     /// Relative forward-difference step.
     pub difference_step: f64,
+    /// Stagnation test (0 = off): stop, as converged, when the cost fell by less than
+    /// `stall_tolerance` (relative) over the last `stall_window` iterations. For large
+    /// problems whose last digits cost hundreds of iterations and change nothing that matters.
+    pub stall_window: usize,
+    /// Relative cost decrease of the stagnation test.
+    pub stall_tolerance: f64,
 }
 
 impl Default for LmOptions {
@@ -48,6 +54,8 @@ impl Default for LmOptions {
             gradient_tolerance: 1e-12,
             initial_damping: 1e-3,
             difference_step: 1e-7,
+            stall_window: 0,
+            stall_tolerance: 1e-4,
         }
     }
 }
@@ -198,8 +206,18 @@ where
     let mut iterations = 0;
     let mut need_jacobian = true;
     let mut small_steps = 0;
+    let mut history: Vec<f64> = Vec::new();
     while iterations < opts.max_iterations {
         iterations += 1;
+        history.push(c);
+        if opts.stall_window > 0 && history.len() > opts.stall_window {
+            let old = history[history.len() - 1 - opts.stall_window];
+            if old - c <= opts.stall_tolerance * old {
+                reason = "stalled";
+                converged = true;
+                break;
+            }
+        }
         if need_jacobian {
             evaluations += jacobian(&x, &r, &mut jac)?;
             need_jacobian = false;

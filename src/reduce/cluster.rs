@@ -52,6 +52,32 @@ impl Rng {
 const MOMENT_FEATURE_WEIGHT: f64 = 0.3;
 
 impl FieldData {
+    /// Fluid-to-fluid matrix `Q_mi = H_m δ_mi − Σ_x f_m(x) θ_i(x)` (W/K, the consistent film
+    /// heat into the body through terminal m with fluid i at 1 K), the stored energy of each
+    /// field `Σ_x ρ c V_x θ_i(x)` (J/K) and the energy residual of the fields
+    /// (`|Σ_m Q_mi|` over the largest flow: heat in equals heat out in a steady state).
+    pub fn fluid_matrix(&self, films: &[f64]) -> (Vec<Vec<f64>>, Vec<f64>, f64) {
+        let nt = self.theta.len();
+        let mut q = vec![vec![0.0; nt]; nt];
+        for m in 0..nt {
+            for i in 0..nt {
+                let load: f64 = self.film_load[m]
+                    .iter()
+                    .map(|&(x, f)| f * self.theta[i][x as usize])
+                    .sum();
+                q[m][i] = if m == i { films[m] } else { 0.0 } - load;
+            }
+        }
+        let stored = (0..nt)
+            .map(|i| self.weights.iter().zip(&self.theta[i]).map(|(w, t)| w * t).sum())
+            .collect();
+        let scale = q.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs())).max(1e-300);
+        let residual = (0..nt)
+            .map(|i| (0..nt).map(|m| q[m][i]).sum::<f64>().abs() / scale)
+            .fold(0.0, f64::max);
+        (q, stored, residual)
+    }
+
     /// Node-major feature vectors (FEM nodes x 2N).
     fn features(&self) -> (Vec<f64>, usize) {
         let nt = self.theta.len();

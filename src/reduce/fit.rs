@@ -456,6 +456,10 @@ pub fn refine(
     let lm_opts = LmOptions {
         max_iterations: opts.max_iterations,
         cost_tolerance: 1e-7,
+        // A network whose cost falls by less than 0.1 % over 20 iterations has reached what
+        // the refinement can give it: a slowly creeping LM changes no reported figure.
+        stall_window: 20,
+        stall_tolerance: 1e-3,
         ..Default::default()
     };
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get());

@@ -254,7 +254,13 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
     }
     // Steady: fluid-to-fluid (films), Method B, Method A.
     let ts = Instant::now();
-    let steady = body.steady()?;
+    // One factorization of the film operator serves the steady film fields (the fluid-to-fluid
+    // matrix and the cluster fields), their first moments and the slowest time constant.
+    let tfd = Instant::now();
+    let mut film = body.film_system()?;
+    let fields = body.field_data(&mut film)?;
+    stats.field_data_s = tfd.elapsed().as_secs_f64();
+    let steady = body.steady(&fields)?;
     stats.steady_s = ts.elapsed().as_secs_f64();
     let tp = Instant::now();
     let pairwise = body.pairwise()?;
@@ -270,7 +276,8 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         .fold(0.0, f64::max)
         / gbmax.max(1e-300);
     // Time scale.
-    let tau = body.slowest_time_constant()?;
+    let tau = body.slowest_time_constant(&mut film)?;
+    drop(film);
     let t_end = bound.duration_s.unwrap_or(8.0 * tau);
     let stretches = graded_stretches(t_end, bound.steps_per_stretch);
     let amp = bound.step_amplitude_k;
@@ -432,12 +439,9 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
     let outcome = if bound.fit.internal_nodes.is_some() {
         fit::fit_network(&data, &bound.fit)?
     } else {
-        let tfd = Instant::now();
-        let fields = body.field_data()?;
-        stats.field_data_s = tfd.elapsed().as_secs_f64();
         cluster::fit_clusters(&data, &fields, &bound.fit)?
     };
-    stats.fit_s = tf.elapsed().as_secs_f64() - stats.field_data_s;
+    stats.fit_s = tf.elapsed().as_secs_f64();
     let net = outcome.network.clone();
     let modes = net.modes().map_err(|e| ReduceError::Fit(e.to_string()))?;
     let node_names = node_names(&net, &names);

@@ -54,6 +54,16 @@ pub struct SteadyMatrices {
     pub energy_residual_relative: f64,
 }
 
+/// The factorized film operator `A = K + Σ h ∫ N N dA` (every terminal's film on) with the
+/// capacity matrix `M`: the reduction's steady fields, their first moments and the slowest
+/// time constant all solve with it, so it is factorized once.
+pub struct FilmSystem {
+    solver: Solver,
+    factor: crate::fem::linsolve::Factor,
+    a: Vec<f64>,
+    mass: Vec<f64>,
+}
+
 /// Fluid-to-fluid matrix (W/K), stored energy per unit step (J/K), energy residual.
 pub type FluidMatrix = (Vec<Vec<f64>>, Vec<f64>, f64);
 
@@ -188,17 +198,29 @@ impl<'m> Body<'m> {
         (a, mass)
     }
 
-    /// The FEM fields of the cluster family: steady unit-step fields with films, their first
-    /// moments, nodal capacitances, film loads and conduction entries (one factorization).
-    pub fn field_data(&self) -> Result<FieldData, ReduceError> {
-        let nt = self.terminals.len();
-        let n = self.disc.mesh.nodes.len();
-        let films = self.film_coefficients();
-        let (a, mass) = self.operators(&films);
+    /// Factorize the film operator (one numeric factorization).
+    pub fn film_system(&self) -> Result<FilmSystem, ReduceError> {
+        let (a, mass) = self.operators(&self.film_coefficients());
         let mut solver = Solver::new(self.disc.pattern.clone(), self.linear.clone())
             .map_err(crate::fem::FemError::from)?;
-        let f = solver.factor(&a).map_err(crate::fem::FemError::from)?;
+        let factor = solver.factor(&a).map_err(crate::fem::FemError::from)?;
         self.count(1);
+        Ok(FilmSystem {
+            solver,
+            factor,
+            a,
+            mass,
+        })
+    }
+
+    /// The FEM fields of the steady film responses and the cluster family: steady unit-step
+    /// fields with films, their first moments, nodal capacitances, film loads and conduction
+    /// entries (solved with the film system's one factorization).
+    pub fn field_data(&self, sys: &mut FilmSystem) -> Result<FieldData, ReduceError> {
+        let nt = self.terminals.len();
+        let n = self.disc.mesh.nodes.len();
+        let (mass, f) = (&sys.mass, &sys.factor);
+        let solver = &mut sys.solver;
         let mut film_load = Vec::with_capacity(nt);
         let mut rhs = vec![0.0; n * nt];
         for (i, t) in self.terminals.iter().enumerate() {
@@ -214,17 +236,17 @@ impl<'m> Body<'m> {
             );
         }
         solver
-            .solve(&f, &mut rhs, nt, None)
+            .solve(f, &mut rhs, nt, None)
             .map_err(crate::fem::FemError::from)?;
         let theta: Vec<Vec<f64>> = (0..nt).map(|i| rhs[i * n..(i + 1) * n].to_vec()).collect();
         let mut mrhs = vec![0.0; n * nt];
         for i in 0..nt {
             self.disc
                 .pattern
-                .matvec(&mass, &theta[i], &mut mrhs[i * n..(i + 1) * n]);
+                .matvec(mass, &theta[i], &mut mrhs[i * n..(i + 1) * n]);
         }
         solver
-            .solve(&f, &mut mrhs, nt, None)
+            .solve(f, &mut mrhs, nt, None)
             .map_err(crate::fem::FemError::from)?;
         let moment: Vec<Vec<f64>> = (0..nt).map(|i| mrhs[i * n..(i + 1) * n].to_vec()).collect();
         let k = self.conduction_values();
@@ -299,12 +321,11 @@ impl<'m> Body<'m> {
         Ok((fluid, stored, r.energy_residual_relative))
     }
 
-    /// Steady matrices: fluid-to-fluid with films (N cases, one factorization) and Method B
-    /// (walls fixed, N cases, one factorization).
-    pub fn steady(&self) -> Result<SteadyMatrices, ReduceError> {
+    /// Steady matrices: fluid-to-fluid with films (from the film fields, no further solve) and
+    /// Method B (walls fixed, N cases, one factorization).
+    pub fn steady(&self, fields: &FieldData) -> Result<SteadyMatrices, ReduceError> {
         let nt = self.terminals.len();
-        let films: Vec<f64> = self.terminals.iter().map(|t| t.h_w_per_m2_k).collect();
-        let (fluid, stored, res) = self.fluid_matrix(&films)?;
+        let (fluid, stored, res) = fields.fluid_matrix(&self.ties());
         let opts = SteadyOptions {
             linear: self.linear.clone(),
             ..Default::default()
@@ -372,30 +393,27 @@ impl<'m> Body<'m> {
 
     /// Slowest thermal time constant with films on (s), by inverse iteration on
     /// `(K + H) v = λ M v` reusing one factorization.
-    pub fn slowest_time_constant(&self) -> Result<f64, ReduceError> {
+    pub fn slowest_time_constant(&self, sys: &mut FilmSystem) -> Result<f64, ReduceError> {
         let m = self.disc.mesh;
-        let (a, mass) = self.operators(&self.film_coefficients());
-        let mut solver = Solver::new(self.disc.pattern.clone(), self.linear.clone())
-            .map_err(crate::fem::FemError::from)?;
-        let f = solver.factor(&a).map_err(crate::fem::FemError::from)?;
-        self.count(1);
+        let (a, mass, f) = (&sys.a, &sys.mass, &sys.factor);
+        let solver = &mut sys.solver;
         let n = m.nodes.len();
         let mut v = vec![1.0; n];
         let mut lambda = 0.0;
         let mut mv = vec![0.0; n];
         let mut av = vec![0.0; n];
         for _ in 0..60 {
-            self.disc.pattern.matvec(&mass, &v, &mut mv);
+            self.disc.pattern.matvec(mass, &v, &mut mv);
             let guess = v.clone();
             solver
-                .solve(&f, &mut mv, 1, Some(&guess))
+                .solve(f, &mut mv, 1, Some(&guess))
                 .map_err(crate::fem::FemError::from)?;
             let norm = mv.iter().map(|x| x * x).sum::<f64>().sqrt();
             for (vi, x) in v.iter_mut().zip(&mv) {
                 *vi = x / norm;
             }
-            self.disc.pattern.matvec(&a, &v, &mut av);
-            self.disc.pattern.matvec(&mass, &v, &mut mv);
+            self.disc.pattern.matvec(a, &v, &mut av);
+            self.disc.pattern.matvec(mass, &v, &mut mv);
             let num: f64 = v.iter().zip(&av).map(|(x, y)| x * y).sum();
             let den: f64 = v.iter().zip(&mv).map(|(x, y)| x * y).sum();
             let new = num / den;
