@@ -23,6 +23,7 @@
 // `!(x > 0.0)` is deliberate: it rejects NaN along with non-positive values.
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod correlations;
 pub mod fem;
 pub mod fit;
 pub mod io;

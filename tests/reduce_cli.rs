@@ -153,3 +153,41 @@ fn actuator_gives_its_effective_masses() {
     assert!(v["max_error_fitted_floored"].as_f64().unwrap() <= 0.02);
     assert!(v["max_error_held_out_floored"].as_f64().unwrap() <= 0.02);
 }
+
+/// A terminal film from the short-duct correlation: HLP32 at 40 °C (ρ 858.06 kg/m³, μ
+/// 0.0274578 Pa s, c_p 1975.4 J/(kg K), k 0.13150 W/(m K), PHYSICS.md 3), 6 L/min in a 10 mm
+/// bore 100 mm long: Re 397.89, Pr 412.48, Gz 16412, Hausen Nu 44.518, h = Nu k / D =
+/// 585.398 W/(m² K) (hand calculation from PHYSICS.md 2.3).
+#[test]
+fn film_from_the_short_duct_correlation() {
+    let lib = lumpkit::materials::Library::builtin().unwrap();
+    let spec = lumpkit::reduce::spec::ReduceSpec::read(
+        std::path::Path::new("tests/data/reduce/film_correlation.toml"),
+        lib,
+    )
+    .unwrap();
+    let mesh = lumpkit::mesh::read_gmsh(std::path::Path::new(MESH), 1.0).unwrap();
+    let b = spec.bind(&mesh).unwrap();
+    let t = &b.terminals[0];
+    let f = t.film.as_ref().unwrap();
+    assert!((f.reynolds / 397.8875 - 1.0).abs() < 1e-5, "{}", f.reynolds);
+    assert!((f.prandtl / 412.4821 - 1.0).abs() < 1e-5, "{}", f.prandtl);
+    assert!(
+        (t.h_w_per_m2_k / 585.3981 - 1.0).abs() < 1e-5,
+        "{}",
+        t.h_w_per_m2_k
+    );
+    assert_eq!(b.terminals[1].h_w_per_m2_k, 5.0);
+    for (spec, needle) in [
+        ("tests/data/reduce/film_and_h.toml", "not both"),
+        (
+            "tests/data/reduce/film_bad_flow.toml",
+            "flow_m3_per_s: must be > 0",
+        ),
+        ("tests/data/reduce/film_unknown_fluid.toml", "no fluid 'water'"),
+    ] {
+        let (code, _, err) = reduce(&[MESH, "--spec", spec]);
+        assert_ne!(code, 0, "{spec}");
+        assert!(err.contains(spec) && err.contains(needle), "{spec}: {err}");
+    }
+}

@@ -8,6 +8,14 @@
 //! let f = lumpkit::fit::fluids::Fluid::builtin("hlp32").unwrap();
 //! assert!((f.density(313.15) - 858.06).abs() < 0.01);          // PHYSICS.md 3: 858 at 40 °C
 //! assert!((f.specific_heat(313.15) - 1975.4).abs() < 0.01);    // 1975 at 40 °C
+//! // PHYSICS.md V11: the Roelands fit points, 32.0 cSt at 40 °C and 5.40 cSt at 100 °C (1e-4)
+//! let nu = |t: f64| f.viscosity(t).unwrap() / f.density(t) * 1e6;
+//! assert!((nu(313.15) / 32.0 - 1.0).abs() < 1e-4 && (nu(373.15) / 5.40 - 1.0).abs() < 1e-4);
+//! // PHYSICS.md 6.2: MIL-PRF-83282 Walther fit, 14.0 cSt at 40 °C and 3.5 cSt at 100 °C
+//! let g = lumpkit::fit::fluids::Fluid::builtin("mil-prf-83282").unwrap();
+//! let nu = |t: f64| g.viscosity(t).unwrap() / g.density(t) * 1e6;
+//! assert!((nu(313.15) / 14.0 - 1.0).abs() < 1e-4 && (nu(373.15) / 3.5 - 1.0).abs() < 1e-4);
+//! assert!((g.conductivity(311.15).unwrap() - 0.146).abs() < 1e-12);
 //! ```
 
 use crate::io::FileError;
@@ -27,9 +35,49 @@ struct RawFluid {
     specific_heat_j_per_kg_k: f64,
     specific_heat_reference_k: f64,
     specific_heat_slope_j_per_kg_k2: f64,
+    #[serde(default)]
+    conductivity_w_per_m_k: Option<f64>,
+    #[serde(default)]
+    conductivity_reference_k: Option<f64>,
+    #[serde(default)]
+    conductivity_slope_w_per_m_k2: Option<f64>,
+    #[serde(default)]
+    viscosity: Option<Viscosity>,
 }
 
-/// A fluid's density and specific heat.
+/// Dynamic viscosity model at atmospheric pressure (PHYSICS.md 3 and 6.2).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(tag = "model", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum Viscosity {
+    /// Roelands at p = 0: `μ = μ0 exp{ln(μ0/μ_r) [((T0 + 135)/(T + 135))^s − 1]}`, T in °C.
+    Roelands {
+        /// μ0 at T0 (Pa s).
+        mu0_pa_s: f64,
+        /// T0 (°C).
+        t0_c: f64,
+        /// μ_r (Pa s).
+        mu_r_pa_s: f64,
+        /// Temperature exponent s.
+        s: f64,
+    },
+    /// Walther (ASTM D341): `log10 log10(ν_cSt + 0.7) = a − b log10 T[K]`; μ = ν ρ.
+    Walther {
+        /// a.
+        a: f64,
+        /// b.
+        b: f64,
+    },
+    /// Kinematic viscosity table (cSt at K), interpolated on the Walther scales.
+    Table {
+        /// Temperatures (K), increasing.
+        temperature_k: Vec<f64>,
+        /// ν (cSt).
+        cst: Vec<f64>,
+    },
+}
+
+/// A fluid's density and specific heat (and, where the table has them, conductivity and
+/// viscosity for film correlations).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Fluid {
     /// Name ("hlp32", or "constant").
@@ -42,6 +90,8 @@ pub struct Fluid {
     c0: f64,
     t_c: f64,
     alpha: f64,
+    conductivity: Option<(f64, f64, f64)>,
+    viscosity: Option<Viscosity>,
 }
 
 impl Fluid {
@@ -75,6 +125,14 @@ impl Fluid {
             c0: r.specific_heat_j_per_kg_k,
             t_c: r.specific_heat_reference_k,
             alpha: r.specific_heat_slope_j_per_kg_k2,
+            conductivity: r.conductivity_w_per_m_k.map(|k| {
+                (
+                    k,
+                    r.conductivity_reference_k.unwrap_or(273.15),
+                    r.conductivity_slope_w_per_m_k2.unwrap_or(0.0),
+                )
+            }),
+            viscosity: r.viscosity.clone(),
         })
     }
 
@@ -91,6 +149,8 @@ impl Fluid {
             c0: specific_heat_j_per_kg_k,
             t_c: 0.0,
             alpha: 0.0,
+            conductivity: None,
+            viscosity: None,
         }
     }
 
@@ -117,5 +177,45 @@ impl Fluid {
     /// Specific heat (J/(kg K)) at `t_k`.
     pub fn specific_heat(&self, t_k: f64) -> f64 {
         self.c0 + self.alpha * (t_k - self.t_c)
+    }
+
+    /// Thermal conductivity (W/(m K)) at `t_k`, if the table has it.
+    pub fn conductivity(&self, t_k: f64) -> Option<f64> {
+        self.conductivity.map(|(k, t0, a)| k + a * (t_k - t0))
+    }
+
+    /// Dynamic viscosity (Pa s) at `t_k` and atmospheric pressure, if the table has it.
+    pub fn viscosity(&self, t_k: f64) -> Option<f64> {
+        let walther = |a: f64, b: f64| 10f64.powf(10f64.powf(a - b * t_k.log10())) - 0.7;
+        let nu_cst = match self.viscosity.as_ref()? {
+            Viscosity::Roelands {
+                mu0_pa_s,
+                t0_c,
+                mu_r_pa_s,
+                s,
+            } => {
+                let t_c = t_k - 273.15;
+                return Some(
+                    mu0_pa_s
+                        * ((mu0_pa_s / mu_r_pa_s).ln() * (((t0_c + 135.0) / (t_c + 135.0)).powf(*s) - 1.0))
+                            .exp(),
+                );
+            }
+            Viscosity::Walther { a, b } => walther(*a, *b),
+            Viscosity::Table { temperature_k, cst } => {
+                // Piecewise Walther: log10 log10(ν + 0.7) linear in log10 T between points.
+                let w: Vec<f64> = cst.iter().map(|v| (v + 0.7).log10().log10()).collect();
+                let x: Vec<f64> = temperature_k.iter().map(|t| t.log10()).collect();
+                let n = x.len();
+                if n < 2 {
+                    return None;
+                }
+                let xt = t_k.log10();
+                let k = (0..n - 1).find(|&k| xt <= x[k + 1]).unwrap_or(n - 2);
+                let f = (xt - x[k]) / (x[k + 1] - x[k]);
+                10f64.powf(10f64.powf(w[k] + f * (w[k + 1] - w[k]))) - 0.7
+            }
+        };
+        Some(nu_cst * 1e-6 * self.density(t_k))
     }
 }

@@ -176,6 +176,8 @@ pub struct ReduceResult {
     pub max_error_held_out_floored: f64,
     /// Floor of the judged error, as a fraction of each input's largest response.
     pub coupling_floor: f64,
+    /// Films that came from a correlation, with their Reynolds, Prandtl and Nusselt numbers.
+    pub film_correlations: Vec<spec::FilmCorrelation>,
     /// Fit trials (internal node counts).
     pub fit_trials: Vec<fit::Trial>,
     /// Table 1 (all passages stepped).
@@ -620,6 +622,7 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         max_error_fitted_floored: max_floor,
         max_error_held_out_floored: max_held_floor,
         coupling_floor: bound.fit.coupling_floor,
+        film_correlations: bound.terminals.iter().filter_map(|t| t.film.clone()).collect(),
         fit_trials: outcome.trials.clone(),
         table,
         energy_residual_relative: residual,

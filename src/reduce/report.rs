@@ -88,6 +88,14 @@ pub fn summary(r: &ReduceResult) -> String {
         100.0 * r.max_error_held_out_floored,
         100.0 * r.protocol_difference_relative
     );
+    for f in &r.film_correlations {
+        let _ = writeln!(
+            o,
+            "  film of {} from the {} correlation: {} at {:.2} K, {:.3e} m3/s in D_h {:.4} m over {:.4} m: Re {:.0}, Pr {:.1}, Nu {:.2} ({:?}), h {:.1} W/(m2 K)",
+            f.terminal, f.correlation, f.fluid, f.temperature_k, f.flow_m3_per_s, f.hydraulic_diameter_m,
+            f.length_m, f.reynolds, f.prandtl, f.nusselt, f.regime, f.h_w_per_m2_k
+        );
+    }
     for e in &r.effective_mass {
         let _ = writeln!(
             o,

@@ -11,6 +11,15 @@
 //! group = "passages_1_3"
 //! role = "passage"                        # passage | post | exterior
 //! h_w_per_m2_k = 2000                     # film (or contact conductance per area for a post)
+//!                                         # or, instead of h, a correlation (PHYSICS.md 2.3):
+//! # [terminals.film]                      # Hausen laminar entry / Gnielinski with the short-
+//! # correlation = "short-duct"            # duct factor, blended in transition
+//! # fluid = "mil-prf-83282"               # hlp32 | mil-prf-83282 | mil-prf-5606
+//! # flow_m3_per_s = "2 gpm"
+//! # hydraulic_diameter_m = "6 mm"
+//! # length_m = "80 mm"
+//! # flow_area_m2 = ...                    # default: circular, pi D^2 / 4
+//! # temperature_k = "60 degF"             # property temperature, default the reference
 //!
 //! [step]
 //! amplitude_k = 1.0                       # step of each terminal's fluid temperature
@@ -76,7 +85,20 @@ enum Q {
 struct RawTerminal {
     group: String,
     role: Role,
-    h_w_per_m2_k: Q,
+    h_w_per_m2_k: Option<Q>,
+    film: Option<RawFilm>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFilm {
+    correlation: Option<String>,
+    fluid: String,
+    flow_m3_per_s: Q,
+    hydraulic_diameter_m: Q,
+    length_m: Q,
+    flow_area_m2: Option<Q>,
+    temperature_k: Option<Q>,
 }
 
 #[derive(Debug, Clone, Deserialize, Default)]
@@ -172,6 +194,40 @@ pub struct BoundTerminal {
     pub role: Role,
     /// Film (W/(m2 K)).
     pub h_w_per_m2_k: f64,
+    /// How the film was obtained when a correlation gave it.
+    pub film: Option<FilmCorrelation>,
+}
+
+/// A terminal film from the short-duct correlation of PHYSICS.md 2.3 (see
+/// [`crate::correlations::duct_nusselt`]), with the numbers that produced it.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct FilmCorrelation {
+    /// Terminal.
+    pub terminal: String,
+    /// Correlation name.
+    pub correlation: String,
+    /// Fluid name.
+    pub fluid: String,
+    /// Bulk temperature of the properties (K).
+    pub temperature_k: f64,
+    /// Volume flow (m3/s).
+    pub flow_m3_per_s: f64,
+    /// Hydraulic diameter (m).
+    pub hydraulic_diameter_m: f64,
+    /// Duct length (m).
+    pub length_m: f64,
+    /// Mean velocity (m/s).
+    pub velocity_m_per_s: f64,
+    /// Reynolds number.
+    pub reynolds: f64,
+    /// Prandtl number.
+    pub prandtl: f64,
+    /// Mean Nusselt number.
+    pub nusselt: f64,
+    /// Regime.
+    pub regime: crate::correlations::Regime,
+    /// Film coefficient (W/(m2 K)).
+    pub h_w_per_m2_k: f64,
 }
 
 /// An operating state bound to the terminals.
@@ -256,7 +312,8 @@ impl ReduceSpec {
             .map(|g| RawTerminal {
                 group: g.name.clone(),
                 role: Role::Passage,
-                h_w_per_m2_k: Q::Number(h_w_per_m2_k),
+                h_w_per_m2_k: Some(Q::Number(h_w_per_m2_k)),
+                film: None,
             })
             .collect();
         if terminals.is_empty() {
@@ -287,6 +344,74 @@ impl ReduceSpec {
     /// The mesh unit asked for, if any.
     pub fn length_unit(&self) -> Option<&str> {
         self.raw.length_unit.as_deref()
+    }
+
+    /// A terminal film from the short-duct correlation (PHYSICS.md 2.3).
+    fn film(
+        &self,
+        f: &RawFilm,
+        terminal: &str,
+        field: &str,
+        t_ref: f64,
+    ) -> Result<FilmCorrelation, ReduceSpecError> {
+        let err = |k: &str, m: String| ReduceSpecError::field(&self.file, format!("{field}.{k}"), m);
+        let name = f.correlation.clone().unwrap_or_else(|| "short-duct".into());
+        if name != "short-duct" {
+            return Err(err(
+                "correlation",
+                format!("unknown correlation '{name}' (short-duct)"),
+            ));
+        }
+        let positive = |q: &Q, dim: Dimension, k: &str| -> Result<f64, ReduceSpecError> {
+            let v = self.q(q, dim, &format!("{field}.{k}"))?;
+            if v > 0.0 {
+                Ok(v)
+            } else {
+                Err(err(k, format!("must be > 0, got {v}")))
+            }
+        };
+        let flow = positive(&f.flow_m3_per_s, Dimension::VOLUME_FLOW, "flow_m3_per_s")?;
+        let d = positive(&f.hydraulic_diameter_m, Dimension::LENGTH, "hydraulic_diameter_m")?;
+        let l = positive(&f.length_m, Dimension::LENGTH, "length_m")?;
+        let area = match &f.flow_area_m2 {
+            Some(q) => positive(q, Dimension::AREA, "flow_area_m2")?,
+            None => std::f64::consts::PI * d * d / 4.0,
+        };
+        let t = match &f.temperature_k {
+            Some(q) => positive(q, Dimension::TEMPERATURE, "temperature_k")?,
+            None => t_ref,
+        };
+        let fluid = crate::fit::fluids::Fluid::builtin(&f.fluid).map_err(|e| err("fluid", e.to_string()))?;
+        let (Some(mu), Some(k)) = (fluid.viscosity(t), fluid.conductivity(t)) else {
+            return Err(err(
+                "fluid",
+                format!(
+                    "fluid '{}' has no viscosity or conductivity data for a film correlation",
+                    f.fluid
+                ),
+            ));
+        };
+        let rho = fluid.density(t);
+        let cp = fluid.specific_heat(t);
+        let u = flow / area;
+        let re = rho * u * d / mu;
+        let pr = mu * cp / k;
+        let (nu, regime) = crate::correlations::duct_nusselt(re, pr, d / l);
+        Ok(FilmCorrelation {
+            terminal: terminal.into(),
+            correlation: name,
+            fluid: f.fluid.clone(),
+            temperature_k: t,
+            flow_m3_per_s: flow,
+            hydraulic_diameter_m: d,
+            length_m: l,
+            velocity_m_per_s: u,
+            reynolds: re,
+            prandtl: pr,
+            nusselt: nu,
+            regime,
+            h_w_per_m2_k: nu * k / d,
+        })
     }
 
     fn q(&self, q: &Q, dim: Dimension, field: &str) -> Result<f64, ReduceSpecError> {
@@ -401,11 +526,32 @@ impl ReduceSpec {
                     format!("surface group '{}' is listed twice", t.group),
                 ));
             }
-            let h = self.q(
-                &t.h_w_per_m2_k,
-                Dimension::HEAT_TRANSFER_COEFFICIENT,
-                &format!("{field}.h_w_per_m2_k"),
-            )?;
+            let (h, film) = match (&t.h_w_per_m2_k, &t.film) {
+                (Some(q), None) => (
+                    self.q(
+                        q,
+                        Dimension::HEAT_TRANSFER_COEFFICIENT,
+                        &format!("{field}.h_w_per_m2_k"),
+                    )?,
+                    None,
+                ),
+                (None, Some(f)) => {
+                    let fc = self.film(f, &t.group, &format!("{field}.film"), t_ref)?;
+                    (fc.h_w_per_m2_k, Some(fc))
+                }
+                (Some(_), Some(_)) => {
+                    return Err(err(
+                        &field,
+                        "give h_w_per_m2_k or [film], not both (a film is counted once)".into(),
+                    ))
+                }
+                (None, None) => {
+                    return Err(err(
+                        &field,
+                        "no film: give h_w_per_m2_k or a [terminals.film] correlation".into(),
+                    ))
+                }
+            };
             if !(h > 0.0) {
                 return Err(err(
                     &format!("{field}.h_w_per_m2_k"),
@@ -417,6 +563,7 @@ impl ReduceSpec {
                 group,
                 role: t.role,
                 h_w_per_m2_k: h,
+                film,
             });
         }
         let _ = self.cli_h;
