@@ -178,10 +178,10 @@ fn main() {
     println!("  {:<44} {:>9}", "stage", "seconds");
     for (name, v) in [
         ("read mesh", read_s),
-        ("steady: fluid matrix + Method B", s.steady_s),
+        ("steady: Method B (fluid matrix from the fields)", s.steady_s),
         ("pairwise protocol (Method A)", s.pairwise_s),
         ("step responses, c on and c = 0 (transient)", s.transient_s),
-        ("cluster fields (steady + first moments)", s.field_data_s),
+        ("film factorization: fields, first moments", s.field_data_s),
         ("network fit", s.fit_s),
         ("effective masses", s.effective_mass_s),
     ] {

@@ -104,7 +104,7 @@ pub struct TableRow {
 /// Timings and costs.
 #[derive(Debug, Clone, Serialize, Default)]
 pub struct ReduceStats {
-    /// Steady solves (s).
+    /// Method B, walls fixed (s); the fluid matrix comes from the film fields.
     pub steady_s: f64,
     /// Pairwise protocol (s).
     pub pairwise_s: f64,
@@ -118,7 +118,7 @@ pub struct ReduceStats {
     pub total_s: f64,
     /// Numeric factorizations in the step-response transient.
     pub transient_numeric_factorizations: usize,
-    /// FEM fields of the cluster family (s).
+    /// Film-operator factorization, steady film fields and their first moments (s).
     pub field_data_s: f64,
     /// Numeric factorizations of the whole reduction.
     pub numeric_factorizations: usize,
@@ -255,13 +255,13 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         }
     }
     // Steady: fluid-to-fluid (films), Method B, Method A.
-    let ts = Instant::now();
     // One factorization of the film operator serves the steady film fields (the fluid-to-fluid
     // matrix and the cluster fields), their first moments and the slowest time constant.
     let tfd = Instant::now();
     let mut film = body.film_system()?;
     let fields = body.field_data(&mut film)?;
     stats.field_data_s = tfd.elapsed().as_secs_f64();
+    let ts = Instant::now();
     let steady = body.steady(&fields)?;
     stats.steady_s = ts.elapsed().as_secs_f64();
     let tp = Instant::now();
