@@ -114,18 +114,7 @@ pub struct FitOutcome {
 
 /// The 7.2 metric per terminal: `max_t |E_LP − E_FEM| / max_t |E_FEM|`.
 pub fn curve_errors(lp: &[Vec<f64>], fem: &[Vec<f64>]) -> Vec<f64> {
-    lp.iter()
-        .zip(fem)
-        .map(|(a, b)| {
-            let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let d = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
-            if scale > 0.0 {
-                d / scale
-            } else {
-                d
-            }
-        })
-        .collect()
+    curve_errors_floored(lp, fem, 0.0)
 }
 
 /// The 7.2 metric with the denominator floored at `floor` times the largest response of the
@@ -238,6 +227,25 @@ struct Problem<'a> {
     scales: Vec<Vec<f64>>,
     steady_scale: Vec<Vec<f64>>,
     steady_weight: f64,
+    /// The fit's time grid with the equilibrium appended.
+    times: Vec<f64>,
+    /// When every input is a single step at t = 0: (stepped terminal, amplitude) per input, so
+    /// that the inputs share one table of exponentials.
+    steps: Option<Vec<(usize, f64)>>,
+}
+
+/// (terminal, amplitude) of each input when all are single steps at t = 0.
+fn single_steps(inputs: &[Input], nt: usize) -> Option<Vec<(usize, f64)>> {
+    inputs
+        .iter()
+        .map(|inp| {
+            let on: Vec<usize> = (0..nt).filter(|&m| !inp.per_terminal[m].is_empty()).collect();
+            match (on.as_slice(), on.first().map(|&m| inp.per_terminal[m].as_slice())) {
+                ([m], Some([(t0, a)])) if *t0 == 0.0 => Some((*m, *a)),
+                _ => None,
+            }
+        })
+        .collect()
 }
 
 impl Problem<'_> {
@@ -253,29 +261,18 @@ impl Problem<'_> {
         let net = self.layout.network(p, &self.data.ties);
         let modes = net.modes().map_err(|e| ReduceError::Fit(e.to_string()))?;
         let mut r = 0;
-        let mut times = self.data.times.clone();
-        times.push(1e30); // equilibrium
-                          // Single steps at t = 0 (the fitted inputs) share one table of exponentials.
-        let steps: Option<Vec<(usize, f64)>> = self
-            .data
-            .inputs
-            .iter()
-            .map(|inp| {
-                let on: Vec<usize> = (0..nt).filter(|&m| !inp.per_terminal[m].is_empty()).collect();
-                match (on.as_slice(), on.first().map(|&m| inp.per_terminal[m].as_slice())) {
-                    ([m], Some([(t0, a)])) if *t0 == 0.0 => Some((*m, *a)),
-                    _ => None,
-                }
-            })
-            .collect();
-        let table = steps.as_ref().map(|_| net.unit_step_responses(&modes, &times));
+        let times = &self.times;
+        let table = self
+            .steps
+            .as_ref()
+            .map(|_| net.unit_step_responses(&modes, times));
         for (i, input) in self.data.inputs.iter().enumerate() {
-            let e = match (&steps, &table) {
+            let e = match (&self.steps, &table) {
                 (Some(st), Some(tb)) => {
                     let (j, a) = st[i];
                     tb[j].iter().map(|v| v.iter().map(|x| a * x).collect()).collect()
                 }
-                _ => net.absorbed(&modes, input, &times),
+                _ => net.absorbed(&modes, input, times),
             };
             for m in 0..nt {
                 let s = self.scales[i][m];
@@ -451,6 +448,8 @@ pub fn refine(
         scales: curve_scale,
         steady_scale,
         steady_weight: opts.steady_weight,
+        times: data.times.iter().copied().chain([1e30]).collect(), // 1e30: equilibrium
+        steps: single_steps(&data.inputs, data.ties.len()),
     };
     let m = prob.residual_count();
     let lm_opts = LmOptions {

@@ -207,14 +207,8 @@ impl Network {
                     if tau <= 0.0 {
                         continue;
                     }
-                    // Per mode: the weight of P_qm in E_m.
-                    let mut direct = 0.0; // multiplies Ef_mi
-                    if step != 0.0 {
-                        direct += step;
-                    }
-                    if ramp != 0.0 {
-                        direct += ramp * tau;
-                    }
+                    // Per mode: the weight of P_qm in E_m; `direct` multiplies Ef_mi.
+                    let direct = step + ramp * tau;
                     for q in 0..nq {
                         let mu = modes.time_constant_s[q];
                         let decay = if mu > 0.0 { (-tau / mu).exp() } else { 0.0 };
