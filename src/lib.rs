@@ -10,6 +10,8 @@
 //!   ([`fem::Problem`], [`fem::solve_steady`], [`fem::solve_transient`]).
 //! - [`fit`]: `lumpkit fit`, lumped parameters from CSV transients (case-drain law, single-lump
 //!   effective mass and tie, cooler regression) with 95 % intervals.
+//! - [`network`]: `lumpkit simulate`, the lumped thermal-hydraulic network simulator and its
+//!   component library, with the TOML circuit format.
 //! - [`spec`]: the TOML specification of a `lumpkit solve` case.
 //! - [`pipeline`]: the `lumpkit pipeline` job: its steps, results and report.
 //! - [`units`]: unit parsing at the edges (SI inside).
@@ -31,6 +33,7 @@ pub mod linalg;
 pub mod lumpfile;
 pub mod materials;
 pub mod mesh;
+pub mod network;
 pub mod optim;
 pub mod pipeline;
 pub mod plot;

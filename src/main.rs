@@ -39,6 +39,26 @@ enum Command {
     /// Fit lumped parameters to CSV transients from tests, CFD or FEM: a pump's case-drain law,
     /// a lump's effective thermal mass and tie, a cooler's conductance regression.
     Fit(Box<FitArgs>),
+    /// Run a lumped thermal-hydraulic circuit (TOML): CSV of every state, ledger, plots, summary.
+    Simulate(SimulateArgs),
+}
+
+#[derive(Args)]
+struct SimulateArgs {
+    /// Circuit file (TOML; see the `lumpkit::network::circuit` docs and examples/network/).
+    circuit: PathBuf,
+    /// Output folder (results.csv, ledger.json, summary.json, summary.md, plots/).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Stop at this time (s) instead of the circuit's `until_s`.
+    #[arg(long)]
+    until_s: Option<f64>,
+    /// Folder for the plots (default OUT/plots).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+    /// Print the JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -408,6 +428,7 @@ fn main() {
         Command::Materials(a) => run_materials(a),
         Command::Reduce(a) => run_reduce(a),
         Command::Fit(a) => run_fit(*a),
+        Command::Simulate(a) => run_simulate(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -937,4 +958,68 @@ fn run_fit(a: FitArgs) -> Result<()> {
             )
         }
     }
+}
+
+fn run_simulate(a: SimulateArgs) -> Result<()> {
+    use lumpkit::network::{circuit, output, run};
+    let mut c = circuit::load(&a.circuit)?;
+    if let Some(t) = a.until_s {
+        if t.is_nan() || t <= c.run.start_s {
+            anyhow::bail!("--until-s {t}: must be after the start time {} s", c.run.start_s);
+        }
+        c.run.until_s = t;
+    }
+    let out = a.out.clone().unwrap_or_else(|| {
+        let stem = a
+            .circuit
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or("circuit".into());
+        PathBuf::from(format!("{stem}.results"))
+    });
+    let plot_dir = a.plot.clone().unwrap_or_else(|| out.join("plots"));
+    let span = c.run.until_s - c.run.start_s;
+    let mut bar = Bar(None);
+    if !a.json {
+        bar.begin("simulate", 1000);
+    }
+    let start = c.run.start_s;
+    let mut done = 0u64;
+    let r = run::run(&mut c.system, &c.run, |t| {
+        let now = ((t - start) / span * 1000.0) as u64;
+        if now > done {
+            bar.advance(now - done);
+            done = now;
+        }
+    });
+    bar.end();
+    let files = output::write_all(&out, &plot_dir, &c.name, &a.circuit, &c.plots, &r)
+        .map_err(|e| anyhow::anyhow!(e))?;
+    if a.json {
+        print_json(&output::summary_json(&c.name, &r))?;
+    } else {
+        eprintln!(
+            "{}: {:.6} s simulated in {:.3} s ({} steps, real-time factor {:.3e}); energy residual {:.3e}",
+            c.name,
+            r.simulated_time_s,
+            r.wall_time_s,
+            r.stats.steps,
+            r.simulated_time_s / r.wall_time_s.max(1e-12),
+            r.ledger.energy_residual_relative
+        );
+        for f in &files {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    for w in &r.warnings {
+        eprintln!("warning: {w}");
+    }
+    if let Some(e) = r.error {
+        anyhow::bail!(
+            "{}: simulation failed {e} (results up to that time are in {})",
+            a.circuit.display(),
+            out.display()
+        );
+    }
+    Ok(())
 }

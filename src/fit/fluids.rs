@@ -43,6 +43,13 @@ struct RawFluid {
     conductivity_slope_w_per_m_k2: Option<f64>,
     #[serde(default)]
     viscosity: Option<Viscosity>,
+    /// Isothermal secant bulk modulus K0 at the density reference (Pa), for the simulator's
+    /// linear equation of state (PHYSICS.md 1.5).
+    #[serde(default)]
+    bulk_modulus_pa: Option<f64>,
+    /// Vapour (or air-release) pressure (Pa): the simulator stops below it.
+    #[serde(default)]
+    vapour_pressure_pa: Option<f64>,
 }
 
 /// Dynamic viscosity model at atmospheric pressure (PHYSICS.md 3 and 6.2).
@@ -92,6 +99,8 @@ pub struct Fluid {
     alpha: f64,
     conductivity: Option<(f64, f64, f64)>,
     viscosity: Option<Viscosity>,
+    bulk_modulus: Option<f64>,
+    vapour_pressure: Option<f64>,
 }
 
 impl Fluid {
@@ -133,6 +142,8 @@ impl Fluid {
                 )
             }),
             viscosity: r.viscosity.clone(),
+            bulk_modulus: r.bulk_modulus_pa,
+            vapour_pressure: r.vapour_pressure_pa,
         })
     }
 
@@ -151,6 +162,8 @@ impl Fluid {
             alpha: 0.0,
             conductivity: None,
             viscosity: None,
+            bulk_modulus: None,
+            vapour_pressure: None,
         }
     }
 
@@ -167,6 +180,22 @@ impl Fluid {
             self.description += &format!("; c_p fixed at {c} J/(kg K)");
         }
         self
+    }
+
+    /// The linear-EOS parameters at atmospheric pressure: `(ρ0, T0, β0, K0)` (K0 if the table
+    /// has it).
+    pub fn eos_parameters(&self) -> (f64, f64, f64, Option<f64>) {
+        (self.rho_ref, self.t_rho, self.beta, self.bulk_modulus)
+    }
+
+    /// `c_p(T) = c0 + α (T − T_c)`: `(c0, T_c, α)`.
+    pub fn specific_heat_parameters(&self) -> (f64, f64, f64) {
+        (self.c0, self.t_c, self.alpha)
+    }
+
+    /// Vapour (air-release) pressure (Pa), if the table has it.
+    pub fn vapour_pressure(&self) -> Option<f64> {
+        self.vapour_pressure
     }
 
     /// Density (kg/m³) at `t_k`.

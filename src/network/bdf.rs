@@ -1,0 +1,746 @@
+//! Variable-order, variable-step BDF integrator (orders 1–5) for stiff systems with algebraic
+//! equations and quadratures:
+//!
+//! ```text
+//! M y' = f(t, y)      M = diag(m_i), m_i ∈ {0, 1}   (0: an algebraic equation 0 = f_i)
+//! q'   = g(t, y)      quadratures (ledger terms): integrated with the same formula, never in the
+//!                     Newton system and never in the error test
+//! ```
+//!
+//! The method is the quasi-constant-step BDF of Shampine and Reichelt (the MATLAB `ode15s` /
+//! SciPy `BDF` family) with κ = 0 (plain BDF): the history is a table of backward differences
+//! `D`, rescaled when the step changes; each step solves `M (ψ + d) = c f(t, y_pred + d)`,
+//! `c = h/α_k`, by a simplified Newton iteration with a finite-difference Jacobian (column
+//! groups from the system's sparsity pattern) that is re-evaluated only when Newton stalls; the
+//! local error is `C_k d`. Order and step follow the usual `k − 1, k, k + 1` comparison.
+//!
+//! Because the update of every component is the same linear combination of its history and
+//! `c f`, any linear invariant of `f` (a conserved total mass or energy, whose rate is the sum of
+//! quadratures) is kept to round-off by the discrete solution, whatever the tolerance: that is
+//! how the energy ledger closes (PHYSICS.md 1.6).
+//!
+//! Dense output (the interpolating polynomial of the last step) gives results at any time, so
+//! the output interval never changes the solution, and locates state events.
+
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Lu as SparseLu, SymbolicLu};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
+use faer::Mat;
+
+/// Highest BDF order.
+pub const MAX_ORDER: usize = 5;
+const NEWTON_MAX_ITER: usize = 4;
+const MIN_FACTOR: f64 = 0.2;
+const MAX_FACTOR: f64 = 10.0;
+/// Above this size the Newton matrix is factored as a sparse matrix.
+const DENSE_LIMIT: usize = 160;
+
+/// A failure inside a right-hand side evaluation (non-physical state, inversion failure).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvalError {
+    /// What failed, naming the component and the state.
+    pub message: String,
+}
+
+/// The system the integrator advances.
+pub trait OdeSystem {
+    /// Number of implicit unknowns (differential and algebraic).
+    fn n(&self) -> usize;
+    /// Number of quadratures.
+    fn n_quadrature(&self) -> usize;
+    /// `m_i` of the diagonal mass matrix: 1 for a differential, 0 for an algebraic unknown.
+    fn mass(&self) -> &[f64];
+    /// Sparsity of `∂f/∂y`, column by column: `pattern[j]` lists the rows that depend on `y_j`
+    /// (the diagonal is always included by the integrator).
+    fn pattern(&self) -> &[Vec<usize>];
+    /// Error weights: the scale `atol_i + rtol·|y_i|` of each unknown (the system may measure
+    /// `|y_i|` in a datum-free way, for example an internal energy by `m c_p T`).
+    fn error_scale(&self, y: &[f64], rtol: f64, scale: &mut [f64]);
+    /// `f(t, y)`.
+    fn rhs(&mut self, t: f64, y: &[f64], f: &mut [f64]) -> Result<(), EvalError>;
+    /// `g(t, y)`.
+    fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError>;
+}
+
+/// Integrator settings (numerical knobs; every one has a default).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BdfSettings {
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Largest step (s).
+    pub max_step_s: f64,
+    /// First step (s); `None` picks one from the initial derivative.
+    pub first_step_s: Option<f64>,
+    /// Highest order used (1–5).
+    pub max_order: usize,
+}
+
+impl Default for BdfSettings {
+    fn default() -> Self {
+        Self {
+            rtol: 1e-6,
+            max_step_s: f64::INFINITY,
+            first_step_s: None,
+            max_order: MAX_ORDER,
+        }
+    }
+}
+
+/// Work counters.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct BdfStats {
+    /// Accepted steps.
+    pub steps: usize,
+    /// Rejected steps (error test or Newton failure).
+    pub rejected_steps: usize,
+    /// Right-hand side evaluations (including those of the Jacobian).
+    pub rhs_evaluations: usize,
+    /// Jacobian evaluations.
+    pub jacobian_evaluations: usize,
+    /// Factorizations of the Newton matrix.
+    pub factorizations: usize,
+    /// Restarts (at discontinuities and events).
+    pub restarts: usize,
+}
+
+/// Why a step failed for good.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StepError {
+    /// The step fell below the round-off limit at this time.
+    StepTooSmall {
+        /// Time (s).
+        time_s: f64,
+        /// Step (s).
+        step_s: f64,
+    },
+    /// The right-hand side failed and no smaller step helped.
+    Eval {
+        /// Time (s).
+        time_s: f64,
+        /// The evaluation error.
+        error: EvalError,
+    },
+    /// The Newton matrix is singular.
+    Singular {
+        /// Time (s).
+        time_s: f64,
+    },
+}
+
+enum Factor {
+    Dense(faer::linalg::solvers::PartialPivLu<f64>),
+    Sparse(SparseLu<usize, f64>),
+}
+
+struct Jacobian {
+    /// CSC of `J` with the diagonal: column pointers, rows, values.
+    col_ptr: Vec<usize>,
+    rows: Vec<usize>,
+    values: Vec<f64>,
+    /// Column groups whose row sets are disjoint (evaluated together).
+    colors: Vec<Vec<usize>>,
+    symbolic: Option<SymbolicLu<usize>>,
+    symbolic_matrix: Option<SymbolicSparseColMat<usize>>,
+}
+
+impl Jacobian {
+    fn new(pattern: &[Vec<usize>], n: usize) -> Self {
+        let mut col_ptr = vec![0usize];
+        let mut rows = Vec::new();
+        for j in 0..n {
+            let mut col: Vec<usize> = pattern[j].iter().copied().filter(|&r| r < n).collect();
+            col.push(j);
+            col.sort_unstable();
+            col.dedup();
+            rows.extend_from_slice(&col);
+            col_ptr.push(rows.len());
+        }
+        // Greedy colouring: columns that share no row can be perturbed together.
+        let mut row_color: Vec<Vec<usize>> = vec![Vec::new(); n];
+        let mut colors: Vec<Vec<usize>> = Vec::new();
+        for j in 0..n {
+            let col = &rows[col_ptr[j]..col_ptr[j + 1]];
+            let mut c = 0;
+            loop {
+                if col.iter().all(|&r| !row_color[r].contains(&c)) {
+                    break;
+                }
+                c += 1;
+            }
+            if c == colors.len() {
+                colors.push(Vec::new());
+            }
+            colors[c].push(j);
+            for &r in col {
+                row_color[r].push(c);
+            }
+        }
+        let nnz = rows.len();
+        let (symbolic, symbolic_matrix) = if n > DENSE_LIMIT {
+            let s = SymbolicSparseColMat::new_checked(n, n, col_ptr.clone(), None, rows.clone());
+            (SymbolicLu::try_new(s.as_ref()).ok(), Some(s))
+        } else {
+            (None, None)
+        };
+        Self {
+            col_ptr,
+            rows,
+            values: vec![0.0; nnz],
+            colors,
+            symbolic,
+            symbolic_matrix,
+        }
+    }
+}
+
+/// The integrator state.
+pub struct Bdf {
+    n: usize,
+    nq: usize,
+    settings: BdfSettings,
+    t: f64,
+    h_abs: f64,
+    order: usize,
+    n_equal_steps: usize,
+    /// Backward differences, `MAX_ORDER + 3` rows of length `n + nq`.
+    d: Vec<Vec<f64>>,
+    jac: Jacobian,
+    jac_current: bool,
+    need_jacobian: bool,
+    factor: Option<Factor>,
+    factor_c: f64,
+    gamma: [f64; MAX_ORDER + 2],
+    alpha: [f64; MAX_ORDER + 2],
+    error_const: [f64; MAX_ORDER + 2],
+    /// The last accepted step: start time and step, and the difference table after it.
+    last: Option<(f64, f64, usize)>,
+    /// Counters.
+    pub stats: BdfStats,
+    // scratch
+    f: Vec<f64>,
+    g: Vec<f64>,
+    scale: Vec<f64>,
+}
+
+fn rms(x: &[f64], scale: &[f64]) -> f64 {
+    if x.is_empty() {
+        return 0.0;
+    }
+    (x.iter().zip(scale).map(|(a, s)| (a / s) * (a / s)).sum::<f64>() / x.len() as f64).sqrt()
+}
+
+/// Rescale the first `order + 1` rows of `d` for a step ratio `factor` (Shampine & Reichelt).
+fn change_d(d: &mut [Vec<f64>], order: usize, factor: f64) {
+    let r = r_matrix(order, factor);
+    let u = r_matrix(order, 1.0);
+    let k = order + 1;
+    // RU = R · U, new D[i] = Σ_j RU[j][i] D[j]
+    let mut ru = vec![vec![0.0; k]; k];
+    for i in 0..k {
+        for j in 0..k {
+            ru[i][j] = (0..k).map(|l| r[i][l] * u[l][j]).sum();
+        }
+    }
+    let len = d[0].len();
+    let old: Vec<Vec<f64>> = d[..k].to_vec();
+    for i in 0..k {
+        let row = &mut d[i];
+        for x in row.iter_mut() {
+            *x = 0.0;
+        }
+        for j in 0..k {
+            let w = ru[j][i];
+            if w != 0.0 {
+                let src = &old[j];
+                for c in 0..len {
+                    row[c] += w * src[c];
+                }
+            }
+        }
+    }
+}
+
+fn r_matrix(order: usize, factor: f64) -> Vec<Vec<f64>> {
+    let k = order + 1;
+    let mut m = vec![vec![0.0; k]; k];
+    for j in 0..k {
+        m[0][j] = 1.0;
+    }
+    for i in 1..k {
+        for j in 1..k {
+            m[i][j] = (i as f64 - 1.0 - factor * j as f64) / i as f64;
+        }
+    }
+    // cumulative product down the columns
+    for i in 1..k {
+        for j in 0..k {
+            m[i][j] *= m[i - 1][j];
+        }
+    }
+    m
+}
+
+impl Bdf {
+    /// Start at `(t0, y0)`; algebraic unknowns of `y0` should be consistent (see
+    /// [`Bdf::consistent_algebraic`]). Quadratures start at `q0`.
+    pub fn new(
+        system: &mut dyn OdeSystem,
+        t0: f64,
+        y0: &[f64],
+        q0: &[f64],
+        settings: BdfSettings,
+        t_bound: f64,
+    ) -> Result<Self, StepError> {
+        let n = system.n();
+        let nq = system.n_quadrature();
+        let mut gamma = [0.0; MAX_ORDER + 2];
+        let mut alpha = [0.0; MAX_ORDER + 2];
+        let mut error_const = [0.0; MAX_ORDER + 2];
+        for k in 1..MAX_ORDER + 2 {
+            gamma[k] = gamma[k - 1] + 1.0 / k as f64;
+            alpha[k] = gamma[k];
+            error_const[k] = 1.0 / (k as f64 + 1.0);
+        }
+        error_const[0] = 1.0;
+        let jac = Jacobian::new(system.pattern(), n);
+        let mut bdf = Self {
+            n,
+            nq,
+            settings,
+            t: t0,
+            h_abs: 0.0,
+            order: 1,
+            n_equal_steps: 0,
+            d: vec![vec![0.0; n + nq]; MAX_ORDER + 3],
+            jac,
+            jac_current: false,
+            need_jacobian: true,
+            factor: None,
+            factor_c: f64::NAN,
+            gamma,
+            alpha,
+            error_const,
+            last: None,
+            stats: BdfStats::default(),
+            f: vec![0.0; n],
+            g: vec![0.0; nq],
+            scale: vec![0.0; n],
+        };
+        bdf.restart(system, t0, y0, q0, t_bound)?;
+        Ok(bdf)
+    }
+
+    /// Current time (s).
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+
+    /// Current unknowns.
+    pub fn y(&self) -> &[f64] {
+        &self.d[0][..self.n]
+    }
+
+    /// Current quadratures.
+    pub fn q(&self) -> &[f64] {
+        &self.d[0][self.n..]
+    }
+
+    /// Current order.
+    pub fn order(&self) -> usize {
+        self.order
+    }
+
+    /// Current step size (s).
+    pub fn step_size(&self) -> f64 {
+        self.h_abs
+    }
+
+    /// Forget the history and start again at `(t, y)` with order 1 (after a discontinuity).
+    pub fn restart(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        t: f64,
+        y: &[f64],
+        q: &[f64],
+        t_bound: f64,
+    ) -> Result<(), StepError> {
+        let (n, nq) = (self.n, self.nq);
+        self.t = t;
+        system
+            .rhs(t, y, &mut self.f)
+            .map_err(|error| StepError::Eval { time_s: t, error })?;
+        system
+            .quadrature(t, y, &mut self.g)
+            .map_err(|error| StepError::Eval { time_s: t, error })?;
+        self.stats.rhs_evaluations += 1;
+        let mass = system.mass();
+        system.error_scale(y, self.settings.rtol, &mut self.scale);
+        // Initial step from the differential rows (Hairer, Nørsett & Wanner II.4 first estimate).
+        let span = (t_bound - t).abs();
+        let h = match self.settings.first_step_s {
+            Some(h) => h,
+            None => {
+                let d0: f64 = rms(y, &self.scale);
+                let fd: Vec<f64> = (0..n).map(|i| self.f[i] * mass[i]).collect();
+                let d1: f64 = rms(&fd, &self.scale);
+                let h0 = if d0 < 1e-5 || d1 < 1e-5 {
+                    1e-6
+                } else {
+                    0.01 * d0 / d1
+                };
+                h0.min(span.max(1e-12))
+            }
+        };
+        self.h_abs = h.min(self.settings.max_step_s).min(span.max(1e-12)).max(1e-12);
+        for row in self.d.iter_mut() {
+            row.iter_mut().for_each(|x| *x = 0.0);
+        }
+        self.d[0][..n].copy_from_slice(y);
+        self.d[0][n..].copy_from_slice(q);
+        for i in 0..n {
+            self.d[1][i] = if mass[i] != 0.0 {
+                self.f[i] * self.h_abs
+            } else {
+                0.0
+            };
+        }
+        for i in 0..nq {
+            self.d[1][n + i] = self.g[i] * self.h_abs;
+        }
+        self.order = 1;
+        self.n_equal_steps = 0;
+        self.factor = None;
+        self.jac_current = false;
+        self.need_jacobian = true;
+        self.last = None;
+        self.stats.restarts += 1;
+        Ok(())
+    }
+
+    fn evaluate_jacobian(&mut self, system: &mut dyn OdeSystem, t: f64, y: &[f64]) -> Result<(), StepError> {
+        let n = self.n;
+        let mut f0 = vec![0.0; n];
+        system
+            .rhs(t, y, &mut f0)
+            .map_err(|error| StepError::Eval { time_s: t, error })?;
+        self.stats.rhs_evaluations += 1;
+        let mut scale = vec![0.0; n];
+        system.error_scale(y, self.settings.rtol, &mut scale);
+        let mut yp = y.to_vec();
+        let mut f1 = vec![0.0; n];
+        let mut dy = vec![0.0; n];
+        let mut row_col = vec![usize::MAX; n];
+        let colors = std::mem::take(&mut self.jac.colors);
+        for group in &colors {
+            for &j in group {
+                let step = f64::EPSILON.sqrt() * y[j].abs().max(scale[j]).max(1e-300);
+                yp[j] = y[j] + step;
+                dy[j] = yp[j] - y[j];
+                for &r in &self.jac.rows[self.jac.col_ptr[j]..self.jac.col_ptr[j + 1]] {
+                    row_col[r] = j;
+                }
+            }
+            let res = system.rhs(t, &yp, &mut f1);
+            self.stats.rhs_evaluations += 1;
+            if let Err(error) = res {
+                self.jac.colors = colors;
+                return Err(StepError::Eval { time_s: t, error });
+            }
+            for &j in group {
+                for k in self.jac.col_ptr[j]..self.jac.col_ptr[j + 1] {
+                    let r = self.jac.rows[k];
+                    if row_col[r] == j {
+                        self.jac.values[k] = (f1[r] - f0[r]) / dy[j];
+                    }
+                }
+                yp[j] = y[j];
+            }
+        }
+        self.jac.colors = colors;
+        self.stats.jacobian_evaluations += 1;
+        self.jac_current = true;
+        self.factor = None;
+        Ok(())
+    }
+
+    fn factorize(&mut self, mass: &[f64], c: f64) -> Result<(), StepError> {
+        let n = self.n;
+        let jac = &self.jac;
+        self.stats.factorizations += 1;
+        let factor = if let (Some(sym), Some(smat)) = (&jac.symbolic, &jac.symbolic_matrix) {
+            let mut vals = vec![0.0; jac.values.len()];
+            for j in 0..n {
+                for k in jac.col_ptr[j]..jac.col_ptr[j + 1] {
+                    let r = jac.rows[k];
+                    vals[k] = -c * jac.values[k] + if r == j { mass[j] } else { 0.0 };
+                }
+            }
+            let mat = SparseColMatRef::new(smat.as_ref(), &vals);
+            match SparseLu::try_new_with_symbolic(sym.clone(), mat) {
+                Ok(lu) => Factor::Sparse(lu),
+                Err(_) => return Err(StepError::Singular { time_s: self.t }),
+            }
+        } else {
+            let mut a = Mat::<f64>::zeros(n, n);
+            for j in 0..n {
+                for k in jac.col_ptr[j]..jac.col_ptr[j + 1] {
+                    a[(jac.rows[k], j)] = -c * jac.values[k];
+                }
+                a[(j, j)] += mass[j];
+            }
+            Factor::Dense(a.partial_piv_lu())
+        };
+        self.factor = Some(factor);
+        self.factor_c = c;
+        Ok(())
+    }
+
+    fn solve(&self, rhs: &mut [f64]) {
+        let n = rhs.len();
+        let mut b = Mat::<f64>::zeros(n, 1);
+        for i in 0..n {
+            b[(i, 0)] = rhs[i];
+        }
+        match self.factor.as_ref() {
+            Some(Factor::Dense(lu)) => lu.solve_in_place(b.as_mut()),
+            Some(Factor::Sparse(lu)) => lu.solve_in_place(b.as_mut()),
+            None => {}
+        }
+        for i in 0..n {
+            rhs[i] = b[(i, 0)];
+        }
+    }
+
+    /// Take one step, never past `t_stop`. Returns the new time.
+    pub fn step(&mut self, system: &mut dyn OdeSystem, t_stop: f64) -> Result<f64, StepError> {
+        let (n, nq) = (self.n, self.nq);
+        let rtol = self.settings.rtol;
+        let max_step = self.settings.max_step_s;
+        let mass: Vec<f64> = system.mass().to_vec();
+        let newton_tol = (10.0 * f64::EPSILON / rtol).max(rtol.sqrt().min(0.03));
+        let min_step = 10.0 * f64::EPSILON * self.t.abs().max(1e-300);
+        if self.h_abs > max_step {
+            let f = max_step / self.h_abs;
+            change_d(&mut self.d, self.order, f);
+            self.h_abs = max_step;
+            self.n_equal_steps = 0;
+            self.factor = None;
+        }
+        let mut y_pred = vec![0.0; n + nq];
+        let mut psi = vec![0.0; n + nq];
+        let mut y = vec![0.0; n];
+        let mut dsum = vec![0.0; n];
+        let mut rhs = vec![0.0; n];
+        let mut scale = vec![0.0; n];
+        loop {
+            if self.h_abs < min_step {
+                return Err(StepError::StepTooSmall {
+                    time_s: self.t,
+                    step_s: self.h_abs,
+                });
+            }
+            let order = self.order;
+            let mut h = self.h_abs;
+            let mut t_new = self.t + h;
+            if t_new >= t_stop - 1e-12 * t_stop.abs().max(1.0) {
+                t_new = t_stop;
+                let factor = (t_new - self.t) / self.h_abs;
+                change_d(&mut self.d, order, factor);
+                self.n_equal_steps = 0;
+                self.factor = None;
+                self.h_abs = t_new - self.t;
+                h = self.h_abs;
+            }
+            for c in 0..n + nq {
+                y_pred[c] = (0..=order).map(|i| self.d[i][c]).sum();
+                psi[c] = (1..=order).map(|i| self.gamma[i] * self.d[i][c]).sum::<f64>() / self.alpha[order];
+            }
+            system.error_scale(&y_pred[..n], rtol, &mut scale);
+            let c = h / self.alpha[order];
+            // Simplified Newton.
+            let mut converged;
+            let mut n_iter = 0;
+            let mut eval_failed = None;
+            loop {
+                if self.factor.is_none() || self.factor_c != c {
+                    if self.need_jacobian {
+                        self.evaluate_jacobian(system, t_new, &y_pred[..n])?;
+                        self.need_jacobian = false;
+                    }
+                    self.factorize(&mass, c)?;
+                }
+                y.copy_from_slice(&y_pred[..n]);
+                dsum.iter_mut().for_each(|x| *x = 0.0);
+                let mut dy_norm_old: Option<f64> = None;
+                converged = false;
+                for k in 0..NEWTON_MAX_ITER {
+                    n_iter = k + 1;
+                    if let Err(e) = system.rhs(t_new, &y, &mut self.f) {
+                        eval_failed = Some(e);
+                        break;
+                    }
+                    self.stats.rhs_evaluations += 1;
+                    if self.f.iter().any(|x| !x.is_finite()) {
+                        eval_failed = Some(EvalError {
+                            message: "non-finite right-hand side".into(),
+                        });
+                        break;
+                    }
+                    for i in 0..n {
+                        rhs[i] = c * self.f[i] - mass[i] * (psi[i] + dsum[i]);
+                    }
+                    self.solve(&mut rhs);
+                    let dy_norm = rms(&rhs, &scale);
+                    let rate = dy_norm_old.map(|o| dy_norm / o);
+                    if let Some(r) = rate {
+                        if r >= 1.0 || r.powi((NEWTON_MAX_ITER - k) as i32) / (1.0 - r) * dy_norm > newton_tol
+                        {
+                            break;
+                        }
+                    }
+                    for i in 0..n {
+                        y[i] += rhs[i];
+                        dsum[i] += rhs[i];
+                    }
+                    if dy_norm == 0.0 || rate.is_some_and(|r| r / (1.0 - r) * dy_norm < newton_tol) {
+                        converged = true;
+                        break;
+                    }
+                    if rate.is_none() && dy_norm < 1e-3 * newton_tol {
+                        converged = true;
+                        break;
+                    }
+                    dy_norm_old = Some(dy_norm);
+                }
+                if converged {
+                    break;
+                }
+                if self.jac_current {
+                    break;
+                }
+                self.evaluate_jacobian(system, t_new, &y_pred[..n])?;
+                eval_failed = None;
+            }
+            if !converged {
+                self.stats.rejected_steps += 1;
+                let factor = 0.5;
+                self.h_abs *= factor;
+                change_d(&mut self.d, self.order, factor);
+                self.n_equal_steps = 0;
+                self.factor = None;
+                if self.h_abs < min_step {
+                    if let Some(error) = eval_failed {
+                        return Err(StepError::Eval { time_s: t_new, error });
+                    }
+                }
+                continue;
+            }
+            let safety = 0.9 * (2 * NEWTON_MAX_ITER + 1) as f64 / (2 * NEWTON_MAX_ITER + n_iter) as f64;
+            system.error_scale(&y, rtol, &mut scale);
+            let ec = self.error_const[order];
+            let err: Vec<f64> = dsum.iter().map(|d| ec * d).collect();
+            let error_norm = rms(&err, &scale);
+            if error_norm > 1.0 {
+                self.stats.rejected_steps += 1;
+                let factor = MIN_FACTOR.max(safety * error_norm.powf(-1.0 / (order as f64 + 1.0)));
+                self.h_abs *= factor;
+                change_d(&mut self.d, order, factor);
+                self.n_equal_steps = 0;
+                self.factor = None;
+                continue;
+            }
+            // Accepted: quadratures by the same formula, then update the differences.
+            let mut d_full = vec![0.0; n + nq];
+            d_full[..n].copy_from_slice(&dsum);
+            if nq > 0 {
+                system
+                    .quadrature(t_new, &y, &mut self.g)
+                    .map_err(|error| StepError::Eval { time_s: t_new, error })?;
+                for i in 0..nq {
+                    d_full[n + i] = c * self.g[i] - psi[n + i];
+                }
+            }
+            self.stats.steps += 1;
+            self.jac_current = false;
+            let t_old = self.t;
+            self.t = t_new;
+            self.n_equal_steps += 1;
+            for cc in 0..n + nq {
+                self.d[order + 2][cc] = d_full[cc] - self.d[order + 1][cc];
+                self.d[order + 1][cc] = d_full[cc];
+            }
+            for i in (0..=order).rev() {
+                for cc in 0..n + nq {
+                    let v = self.d[i + 1][cc];
+                    self.d[i][cc] += v;
+                }
+            }
+            self.last = Some((t_old, h, order));
+            if self.n_equal_steps < order + 1 {
+                return Ok(self.t);
+            }
+            let err_m = if order > 1 {
+                let v: Vec<f64> = (0..n)
+                    .map(|i| self.error_const[order - 1] * self.d[order][i])
+                    .collect();
+                rms(&v, &scale)
+            } else {
+                f64::INFINITY
+            };
+            let err_p = if order < self.settings.max_order.min(MAX_ORDER) {
+                let v: Vec<f64> = (0..n)
+                    .map(|i| self.error_const[order + 1] * self.d[order + 2][i])
+                    .collect();
+                rms(&v, &scale)
+            } else {
+                f64::INFINITY
+            };
+            let fac = |e: f64, p: f64| if e == 0.0 { f64::INFINITY } else { e.powf(-1.0 / p) };
+            let factors = [
+                fac(err_m, order as f64),
+                fac(error_norm, order as f64 + 1.0),
+                fac(err_p, order as f64 + 2.0),
+            ];
+            let (mut best, mut best_f) = (1usize, factors[1]);
+            for (k, &f) in factors.iter().enumerate() {
+                if f > best_f {
+                    best = k;
+                    best_f = f;
+                }
+            }
+            self.order = (self.order as isize + best as isize - 1) as usize;
+            let factor = MAX_FACTOR.min(safety * best_f);
+            self.h_abs *= factor;
+            change_d(&mut self.d, self.order, factor);
+            self.n_equal_steps = 0;
+            self.factor = None;
+            return Ok(self.t);
+        }
+    }
+
+    /// Interpolate the last step's polynomial at `t` (between the start and end of the last
+    /// step; the table is always expressed on the current step size, which leaves the
+    /// polynomial unchanged). Writes unknowns then quadratures.
+    pub fn dense(&self, t: f64, out: &mut [f64]) {
+        let len = self.n + self.nq;
+        out[..len].copy_from_slice(&self.d[0]);
+        if self.last.is_none() {
+            return;
+        }
+        let h = self.h_abs;
+        let mut p = 1.0;
+        for j in 1..=self.order {
+            let i = (j - 1) as f64;
+            p *= (t - (self.t - i * h)) / ((i + 1.0) * h);
+            let row = &self.d[j];
+            for c in 0..len {
+                out[c] += row[c] * p;
+            }
+        }
+    }
+
+    /// Start time of the last accepted step.
+    pub fn last_step_start(&self) -> Option<f64> {
+        self.last.map(|(t0, _, _)| t0)
+    }
+}

@@ -1,0 +1,1529 @@
+//! The circuit file (`lumpkit simulate CIRCUIT.toml`): a TOML description of a network, read
+//! and validated into a [`System`] and [`RunSettings`].
+//!
+//! ```toml
+//! [circuit]
+//! name = "rc"
+//! fluid = "hlp32"                 # hlp32 | mil-prf-83282 | mil-prf-5606
+//!
+//! [simulation]
+//! until_s = 100.0
+//! output_interval_s = 1.0
+//! rtol = 1e-6                     # numerical settings have defaults
+//! initial = "given"               # or "steady"
+//!
+//! [[signal]]                      # inputs and controls (signal.rs)
+//! name = "speed"
+//! type = "table"                  # constant | table | csv | sine | gain | duty-cycle | pid | threshold
+//! time_s = [0, 10]
+//! values = [0, 300]
+//!
+//! [[lump]]                        # fluid nodes
+//! name = "tank1"
+//! type = "tank"                   # tank | open-tank | imposed | plenum | junction | accumulator
+//! volume_m3 = 1e-3
+//! pressure_pa = 2e5
+//! temperature_k = 300
+//!
+//! [[node]]                        # thermal nodes
+//! name = "wall"
+//! type = "diffusion"              # diffusion | arithmetic | boundary
+//! capacitance_j_per_k = 500
+//! temperature_k = 300
+//!
+//! [[component]]                   # everything that moves mass, energy or heat
+//! name = "wall-film"
+//! type = "tie"
+//! lump = "tank1"
+//! node = "wall"
+//! ua_w_per_k = 20
+//!
+//! [[plot]]
+//! name = "temperatures"
+//! variables = ["tank1.temperature_k", "wall.temperature_k"]
+//! ```
+//!
+//! Every physical quantity is named with its SI unit and may be written as a number or as a
+//! string with a unit (`pressure_pa = "3250 psi"`); a parameter that may vary names a signal
+//! instead (`speed_rad_per_s = "speed"`). Physical parameters have no defaults: a missing one is
+//! an error naming the component and field. Names are unique across lumps, nodes, components
+//! and signals. Paths are `lumpkit` components with `from`/`to` ports; every lump and node must
+//! be connected, and a path may not connect a lump to itself.
+
+use super::bdf::BdfSettings;
+use super::components::check_valve::CheckValve;
+use super::components::conductor::Conductor;
+use super::components::convection::{Convection, ConvectionLaw, Surface};
+use super::components::cooler::Cooler;
+use super::components::cylinder::Cylinder;
+use super::components::flow_source::{FlowSource, SetFlow};
+use super::components::heater::Heater;
+use super::components::orifice::Orifice;
+use super::components::pump::{CaseHeat, Leakage, Pump, TorqueLoss};
+use super::components::radiation::Radiation;
+use super::components::relief_valve::ReliefValve;
+use super::components::stube::{Stube, TubeGeometry};
+use super::components::tie::{Tie, TieLaw};
+use super::components::tube::Tube;
+use super::fluid::{Fluid, LinearLiquid};
+use super::port::Port;
+use super::run::{Initial, RunSettings};
+use super::signal::{Interpolation, Measure, Signal, SignalKind, Source};
+use super::system::{
+    Capacitance, Component, FluidKind, FluidNode, NetworkSettings, System, ThermalKind, ThermalNode,
+    VolumeLaw,
+};
+use crate::units::{self, Dimension};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// A bad circuit file: names the file and the field.
+#[derive(Debug, thiserror::Error)]
+pub enum CircuitError {
+    /// Cannot read.
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        /// File.
+        file: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// TOML syntax (with line and column).
+    #[error("{file}: {message}")]
+    Parse {
+        /// File.
+        file: PathBuf,
+        /// Message.
+        message: String,
+    },
+    /// A bad or missing field.
+    #[error("{file}: {place}: {message}")]
+    Field {
+        /// File.
+        file: PathBuf,
+        /// Where: `component 'pump' (pump).displacement_m3_per_rev`.
+        place: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A plot the circuit asks for.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlotRequest {
+    /// File stem.
+    pub name: String,
+    /// Title.
+    pub title: String,
+    /// Output columns.
+    pub variables: Vec<String>,
+}
+
+/// A loaded circuit.
+pub struct Circuit {
+    /// Name.
+    pub name: String,
+    /// The file.
+    pub file: PathBuf,
+    /// The network.
+    pub system: System,
+    /// Run settings.
+    pub run: RunSettings,
+    /// Plots.
+    pub plots: Vec<PlotRequest>,
+}
+
+struct Names {
+    lumps: HashMap<String, usize>,
+    nodes: HashMap<String, usize>,
+    signals: HashMap<String, usize>,
+}
+
+/// One table of the file (a component, lump, node or signal) with its place for messages.
+struct Fields<'a> {
+    file: &'a Path,
+    place: String,
+    table: &'a toml::Table,
+    used: BTreeSet<String>,
+}
+
+impl<'a> Fields<'a> {
+    fn new(file: &'a Path, place: String, table: &'a toml::Table) -> Self {
+        let mut used = BTreeSet::new();
+        used.insert("name".to_string());
+        used.insert("type".to_string());
+        Self {
+            file,
+            place,
+            table,
+            used,
+        }
+    }
+
+    fn err(&self, field: &str, message: impl Into<String>) -> CircuitError {
+        CircuitError::Field {
+            file: self.file.to_path_buf(),
+            place: if field.is_empty() {
+                self.place.clone()
+            } else {
+                format!("{}.{field}", self.place)
+            },
+            message: message.into(),
+        }
+    }
+
+    fn has(&self, key: &str) -> bool {
+        self.table.contains_key(key)
+    }
+
+    fn raw(&mut self, key: &str) -> Option<&'a toml::Value> {
+        self.used.insert(key.to_string());
+        self.table.get(key)
+    }
+
+    fn quantity_of(&self, key: &str, v: &toml::Value, dim: Dimension) -> Result<f64, CircuitError> {
+        match v {
+            toml::Value::Float(x) => Ok(*x),
+            toml::Value::Integer(i) => Ok(*i as f64),
+            toml::Value::String(s) => {
+                units::parse_quantity(s, dim).map_err(|e| self.err(key, format!("'{s}': {e}")))
+            }
+            other => Err(self.err(
+                key,
+                format!("expected a number (or a string with a unit), got {other}"),
+            )),
+        }
+    }
+
+    fn opt(&mut self, key: &str, dim: Dimension) -> Result<Option<f64>, CircuitError> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(v) => {
+                let x = self.quantity_of(key, v, dim)?;
+                if !x.is_finite() {
+                    return Err(self.err(key, format!("must be finite, got {x}")));
+                }
+                Ok(Some(x))
+            }
+        }
+    }
+
+    fn req(&mut self, key: &str, dim: Dimension) -> Result<f64, CircuitError> {
+        self.opt(key, dim)?
+            .ok_or_else(|| self.err(key, "missing (physical parameters have no default)"))
+    }
+
+    fn positive(&mut self, key: &str, dim: Dimension) -> Result<f64, CircuitError> {
+        let x = self.req(key, dim)?;
+        if !(x > 0.0) {
+            return Err(self.err(key, format!("must be > 0, got {x}")));
+        }
+        Ok(x)
+    }
+
+    fn non_negative(&mut self, key: &str, dim: Dimension, default: Option<f64>) -> Result<f64, CircuitError> {
+        let x = match default {
+            Some(d) => self.opt(key, dim)?.unwrap_or(d),
+            None => self.req(key, dim)?,
+        };
+        if !(x >= 0.0) {
+            return Err(self.err(key, format!("must be >= 0, got {x}")));
+        }
+        Ok(x)
+    }
+
+    fn string(&mut self, key: &str) -> Result<Option<String>, CircuitError> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(toml::Value::String(s)) => Ok(Some(s.clone())),
+            Some(other) => Err(self.err(key, format!("expected a string, got {other}"))),
+        }
+    }
+
+    fn req_string(&mut self, key: &str) -> Result<String, CircuitError> {
+        self.string(key)?.ok_or_else(|| self.err(key, "missing"))
+    }
+
+    fn array(&mut self, key: &str, dim: Dimension) -> Result<Vec<f64>, CircuitError> {
+        match self.raw(key) {
+            Some(toml::Value::Array(a)) => a.iter().map(|v| self.quantity_of(key, v, dim)).collect(),
+            Some(other) => Err(self.err(key, format!("expected an array, got {other}"))),
+            None => Err(self.err(key, "missing")),
+        }
+    }
+
+    /// A number, a quantity string, or a signal name.
+    fn source(&mut self, key: &str, dim: Dimension, names: &Names) -> Result<Option<Source>, CircuitError> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(toml::Value::String(s)) => {
+                if let Some(&k) = names.signals.get(s) {
+                    return Ok(Some(Source::Signal(k)));
+                }
+                match units::parse_quantity(s, dim) {
+                    Ok(x) => Ok(Some(Source::Value(x))),
+                    Err(e) => Err(self.err(
+                        key,
+                        format!("'{s}' is neither a signal defined above nor a quantity ({e})"),
+                    )),
+                }
+            }
+            Some(v) => Ok(Some(Source::Value(self.quantity_of(key, v, dim)?))),
+        }
+    }
+
+    fn req_source(&mut self, key: &str, dim: Dimension, names: &Names) -> Result<Source, CircuitError> {
+        self.source(key, dim, names)?
+            .ok_or_else(|| self.err(key, "missing (physical parameters have no default)"))
+    }
+
+    fn lump(&mut self, key: &str, names: &Names) -> Result<usize, CircuitError> {
+        let s = self.req_string(key)?;
+        names.lumps.get(&s).copied().ok_or_else(|| {
+            if names.nodes.contains_key(&s) {
+                self.err(
+                    key,
+                    format!("'{s}' is a thermal node; this port takes a fluid lump"),
+                )
+            } else {
+                self.err(key, format!("dangling port: no lump '{s}'"))
+            }
+        })
+    }
+
+    fn opt_lump(&mut self, key: &str, names: &Names) -> Result<Option<usize>, CircuitError> {
+        if self.has(key) {
+            Ok(Some(self.lump(key, names)?))
+        } else {
+            self.used.insert(key.into());
+            Ok(None)
+        }
+    }
+
+    fn node(&mut self, key: &str, names: &Names) -> Result<usize, CircuitError> {
+        let s = self.req_string(key)?;
+        names.nodes.get(&s).copied().ok_or_else(|| {
+            if names.lumps.contains_key(&s) {
+                self.err(
+                    key,
+                    format!("'{s}' is a fluid lump; this port takes a thermal node"),
+                )
+            } else {
+                self.err(key, format!("dangling port: no thermal node '{s}'"))
+            }
+        })
+    }
+
+    fn port(&mut self, key: &str, names: &Names) -> Result<Port, CircuitError> {
+        let s = self.req_string(key)?;
+        if let Some(&i) = names.lumps.get(&s) {
+            return Ok(Port::Fluid(i));
+        }
+        if let Some(&j) = names.nodes.get(&s) {
+            return Ok(Port::Thermal(j));
+        }
+        Err(self.err(key, format!("dangling port: no lump or node '{s}'")))
+    }
+
+    fn signal(&mut self, key: &str, names: &Names) -> Result<usize, CircuitError> {
+        let s = self.req_string(key)?;
+        names
+            .signals
+            .get(&s)
+            .copied()
+            .ok_or_else(|| self.err(key, format!("no signal '{s}' defined above this one")))
+    }
+
+    fn finish(self) -> Result<(), CircuitError> {
+        for k in self.table.keys() {
+            if !self.used.contains(k) {
+                return Err(self.err(k, "unknown field"));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn tables<'a>(root: &'a toml::Table, key: &str, file: &Path) -> Result<Vec<&'a toml::Table>, CircuitError> {
+    match root.get(key) {
+        None => Ok(Vec::new()),
+        Some(toml::Value::Array(a)) => a
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                v.as_table().ok_or_else(|| CircuitError::Field {
+                    file: file.into(),
+                    place: format!("{key}[{i}]"),
+                    message: "expected a table ([[...]])".into(),
+                })
+            })
+            .collect(),
+        Some(_) => Err(CircuitError::Field {
+            file: file.into(),
+            place: key.into(),
+            message: format!("expected an array of tables ([[{key}]])"),
+        }),
+    }
+}
+
+fn name_type(t: &toml::Table, kind: &str, i: usize, file: &Path) -> Result<(String, String), CircuitError> {
+    let name = t
+        .get("name")
+        .and_then(|v| v.as_str())
+        .ok_or_else(|| CircuitError::Field {
+            file: file.into(),
+            place: format!("{kind}[{i}].name"),
+            message: "missing".into(),
+        })?;
+    let ty = t
+        .get("type")
+        .and_then(|v| v.as_str())
+        .ok_or_else(|| CircuitError::Field {
+            file: file.into(),
+            place: format!("{kind} '{name}'.type"),
+            message: "missing".into(),
+        })?;
+    Ok((name.to_string(), ty.to_string()))
+}
+
+/// Component types known to the circuit reader.
+pub const COMPONENT_TYPES: &[&str] = &[
+    "conductor",
+    "pipe-wall",
+    "radiation",
+    "convection",
+    "tie",
+    "heater",
+    "stube",
+    "tube",
+    "orifice",
+    "mass-flow",
+    "volume-flow",
+    "check-valve",
+    "relief-valve",
+    "pump",
+    "cylinder",
+    "cooler",
+];
+
+/// Read and validate a circuit file.
+pub fn load(path: &Path) -> Result<Circuit, CircuitError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CircuitError::Io {
+        file: path.into(),
+        source: e,
+    })?;
+    parse(&text, path, &BTreeMap::new())
+}
+
+/// Parse a circuit from text, with parameter overrides (`"component.field" = value`, used by
+/// sweeps).
+pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Result<Circuit, CircuitError> {
+    let mut root: toml::Table = toml::from_str(text).map_err(|e| CircuitError::Parse {
+        file: path.into(),
+        message: e.to_string(),
+    })?;
+    apply_overrides(&mut root, overrides, path)?;
+    let file = path;
+    for key in root.keys() {
+        if ![
+            "circuit",
+            "simulation",
+            "signal",
+            "lump",
+            "node",
+            "component",
+            "plot",
+        ]
+        .contains(&key.as_str())
+        {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: key.clone(),
+                message: "unknown section (known: circuit, simulation, signal, lump, node, component, plot)"
+                    .into(),
+            });
+        }
+    }
+    let empty = toml::Table::new();
+    let circ = root.get("circuit").and_then(|v| v.as_table()).unwrap_or(&empty);
+    let mut cf = Fields::new(file, "circuit".into(), circ);
+    let name = cf.string("name")?.unwrap_or_else(|| "circuit".into());
+    let fluid_name = cf.req_string("fluid")?;
+    let density_scale = cf.opt("density_scale", Dimension::NONE)?.unwrap_or(1.0);
+    let cp_scale = cf.opt("specific_heat_scale", Dimension::NONE)?.unwrap_or(1.0);
+    let k_scale = cf.opt("bulk_modulus_scale", Dimension::NONE)?.unwrap_or(1.0);
+    let datum = cf.opt("enthalpy_datum_j_per_kg", Dimension::NONE)?.unwrap_or(0.0);
+    cf.used.insert("fluid".into());
+    cf.finish()?;
+    let props = LinearLiquid::builtin(&fluid_name)
+        .map_err(|e| CircuitError::Field {
+            file: file.into(),
+            place: "circuit.fluid".into(),
+            message: e.to_string(),
+        })?
+        .scaled(density_scale, cp_scale, k_scale)
+        .with_enthalpy_datum(datum);
+    let props: Arc<dyn Fluid> = Arc::new(props);
+
+    // simulation settings
+    let sim = root
+        .get("simulation")
+        .and_then(|v| v.as_table())
+        .unwrap_or(&empty);
+    let mut sf = Fields::new(file, "simulation".into(), sim);
+    let until_s = sf.positive("until_s", Dimension::TIME)?;
+    let start_s = sf.opt("start_s", Dimension::TIME)?.unwrap_or(0.0);
+    let output_interval_s = sf
+        .opt("output_interval_s", Dimension::TIME)?
+        .unwrap_or((until_s - start_s) / 100.0);
+    if !(output_interval_s > 0.0) {
+        return Err(sf.err(
+            "output_interval_s",
+            format!("must be > 0, got {output_interval_s}"),
+        ));
+    }
+    if !(until_s > start_s) {
+        return Err(sf.err(
+            "until_s",
+            format!("must be after start_s = {start_s}, got {until_s}"),
+        ));
+    }
+    let rtol = sf.opt("rtol", Dimension::NONE)?.unwrap_or(1e-6);
+    if !(rtol > 0.0 && rtol < 0.1) {
+        return Err(sf.err("rtol", format!("must be in (0, 0.1), got {rtol}")));
+    }
+    let max_step_s = sf.opt("max_step_s", Dimension::TIME)?.unwrap_or(f64::INFINITY);
+    let max_order = sf.opt("max_order", Dimension::NONE)?.unwrap_or(5.0) as usize;
+    let mut settings = NetworkSettings::default();
+    if let Some(a) = sf.opt("atol_temperature_k", Dimension::TEMPERATURE)? {
+        settings.atol_temperature_k = a;
+    }
+    if let Some(a) = sf.opt("atol_pressure_pa", Dimension::PRESSURE)? {
+        settings.atol_pressure_pa = a;
+    }
+    let initial = match sf.string("initial")?.as_deref() {
+        None | Some("given") => Initial::Given,
+        Some("steady") => Initial::Steady,
+        Some(o) => return Err(sf.err("initial", format!("'{o}': expected 'given' or 'steady'"))),
+    };
+    sf.finish()?;
+    let run = RunSettings {
+        start_s,
+        until_s,
+        output_interval_s,
+        bdf: BdfSettings {
+            rtol,
+            max_step_s,
+            first_step_s: None,
+            max_order: max_order.clamp(1, 5),
+        },
+        initial,
+        residual_warning: 1e-6,
+    };
+
+    let mut names = Names {
+        lumps: HashMap::new(),
+        nodes: HashMap::new(),
+        signals: HashMap::new(),
+    };
+    let mut all_names: BTreeSet<String> = BTreeSet::new();
+    let mut unique = |n: &str, place: &str| -> Result<(), CircuitError> {
+        if !all_names.insert(n.to_string()) {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: place.into(),
+                message: format!(
+                    "name '{n}' is used twice (names are unique across lumps, nodes, components and signals)"
+                ),
+            });
+        }
+        Ok(())
+    };
+
+    // signals (each may use only earlier ones)
+    let signal_tables = tables(&root, "signal", file)?;
+    let mut signals = Vec::new();
+    // lumps and nodes are named before signals are read, so that controllers can measure them
+    let lump_tables = tables(&root, "lump", file)?;
+    let node_tables = tables(&root, "node", file)?;
+    for (i, t) in lump_tables.iter().enumerate() {
+        let (n, _) = name_type(t, "lump", i, file)?;
+        unique(&n, &format!("lump '{n}'"))?;
+        names.lumps.insert(n, i);
+    }
+    for (i, t) in node_tables.iter().enumerate() {
+        let (n, _) = name_type(t, "node", i, file)?;
+        unique(&n, &format!("node '{n}'"))?;
+        names.nodes.insert(n, i);
+    }
+    let base = file.parent().unwrap_or(Path::new("."));
+    for (i, t) in signal_tables.iter().enumerate() {
+        let (n, ty) = name_type(t, "signal", i, file)?;
+        unique(&n, &format!("signal '{n}'"))?;
+        let mut f = Fields::new(file, format!("signal '{n}' ({ty})"), t);
+        let kind = read_signal(&mut f, &ty, &names, base)?;
+        f.finish()?;
+        signals.push(Signal {
+            name: n.clone(),
+            kind,
+        });
+        names.signals.insert(n, i);
+    }
+    // hidden constant signals for plenum and imposed values given as numbers
+    let constant_signal = |signals: &mut Vec<Signal>, name: String, v: f64| -> usize {
+        signals.push(Signal {
+            name,
+            kind: SignalKind::Constant(v),
+        });
+        signals.len() - 1
+    };
+
+    let mut fluid_nodes = Vec::new();
+    for t in &lump_tables {
+        let (n, ty) = name_type(t, "lump", 0, file)?;
+        let mut f = Fields::new(file, format!("lump '{n}' ({ty})"), t);
+        let temperature = f.positive("temperature_k", Dimension::TEMPERATURE);
+        let (kind, p0, t0) = match ty.as_str() {
+            "tank" => {
+                let law = volume_law(&mut f)?;
+                let p = f.positive("pressure_pa", Dimension::PRESSURE)?;
+                (FluidKind::Tank(law), p, temperature?)
+            }
+            "open-tank" => {
+                let p = f.positive("pressure_pa", Dimension::PRESSURE)?;
+                let v = f.positive("volume_m3", Dimension::VOLUME)?;
+                (
+                    FluidKind::OpenTank {
+                        pressure_pa: p,
+                        initial_volume_m3: v,
+                    },
+                    p,
+                    temperature?,
+                )
+            }
+            "imposed" => {
+                let law = volume_law(&mut f)?;
+                let src = f.req_source("pressure_pa", Dimension::PRESSURE, &names)?;
+                let (k, p) = match src {
+                    Source::Signal(k) => (k, f64::NAN),
+                    Source::Value(v) => (constant_signal(&mut signals, format!("{n}.imposed_pressure"), v), v),
+                };
+                let p = if p.is_nan() { signals[k].initial_value() } else { p };
+                (FluidKind::Imposed { pressure: k, volume: law }, p, temperature?)
+            }
+            "plenum" => {
+                let ps = f.req_source("pressure_pa", Dimension::PRESSURE, &names)?;
+                let ts = f.req_source("temperature_k", Dimension::TEMPERATURE, &names)?;
+                let mut sig = |s: Source, what: &str| match s {
+                    Source::Signal(k) => k,
+                    Source::Value(v) => constant_signal(&mut signals, format!("{n}.{what}"), v),
+                };
+                let (pk, tk) = (sig(ps, "pressure"), sig(ts, "temperature"));
+                let (p, tt) = (signals[pk].initial_value(), signals[tk].initial_value());
+                (FluidKind::Plenum { pressure: pk, temperature: tk }, p, tt)
+            }
+            "junction" => {
+                let p = f.positive("pressure_pa", Dimension::PRESSURE)?;
+                (FluidKind::Junction, p, temperature?)
+            }
+            "accumulator" => {
+                let v0 = f.positive("gas_volume_m3", Dimension::VOLUME)?;
+                let p_pre = match (f.opt("precharge_pa", Dimension::PRESSURE)?, f.opt("precharge_gauge_pa", Dimension::PRESSURE)?) {
+                    (Some(p), None) => p,
+                    (None, Some(g)) => g + units::STANDARD_ATMOSPHERE_PA,
+                    _ => return Err(f.err("precharge_pa", "give exactly one of precharge_pa (absolute) and precharge_gauge_pa")),
+                };
+                if !(p_pre > 0.0) {
+                    return Err(f.err("precharge_pa", format!("must be > 0 absolute, got {p_pre}")));
+                }
+                let n_poly = f.positive("polytropic_exponent", Dimension::NONE)?;
+                let vmin = f.positive("minimum_volume_m3", Dimension::VOLUME)?;
+                let vneck = f.non_negative("neck_volume_m3", Dimension::VOLUME, None)?;
+                let p = f.positive("pressure_pa", Dimension::PRESSURE)?;
+                (
+                    FluidKind::Tank(VolumeLaw::GasCharged {
+                        gas_volume_m3: v0,
+                        precharge_pa: p_pre,
+                        polytropic_exponent: n_poly,
+                        minimum_volume_m3: vmin,
+                        neck_volume_m3: vneck,
+                    }),
+                    p,
+                    temperature?,
+                )
+            }
+            other => {
+                return Err(f.err(
+                    "type",
+                    format!("unknown lump type '{other}' (known: tank, open-tank, imposed, plenum, junction, accumulator)"),
+                ))
+            }
+        };
+        f.finish()?;
+        fluid_nodes.push(FluidNode {
+            name: n,
+            kind,
+            initial: (p0, t0),
+            first_state: 0,
+        });
+    }
+
+    let mut thermal_nodes = Vec::new();
+    for t in &node_tables {
+        let (n, ty) = name_type(t, "node", 0, file)?;
+        let mut f = Fields::new(file, format!("node '{n}' ({ty})"), t);
+        let (kind, t0) = match ty.as_str() {
+            "diffusion" => {
+                let c0 = match (
+                    f.opt("capacitance_j_per_k", Dimension::CAPACITANCE)?,
+                    f.opt("mass_kg", Dimension::MASS)?,
+                ) {
+                    (Some(c), None) => c,
+                    (None, Some(m)) => {
+                        m * f.positive("specific_heat_j_per_kg_k", Dimension::SPECIFIC_HEAT)?
+                    }
+                    _ => {
+                        return Err(f.err(
+                            "capacitance_j_per_k",
+                            "give capacitance_j_per_k, or mass_kg with specific_heat_j_per_kg_k",
+                        ))
+                    }
+                };
+                let frac = f.opt("effective_mass_fraction", Dimension::NONE)?.unwrap_or(1.0);
+                if !(c0 > 0.0) || !(frac > 0.0) {
+                    return Err(f.err(
+                        "capacitance_j_per_k",
+                        format!("capacitance must be > 0, got {}", c0 * frac),
+                    ));
+                }
+                let slope = f
+                    .opt("capacitance_slope_j_per_k2", Dimension::NONE)?
+                    .unwrap_or(0.0);
+                let tref = f
+                    .opt("capacitance_reference_k", Dimension::TEMPERATURE)?
+                    .unwrap_or(0.0);
+                (
+                    ThermalKind::Diffusion(Capacitance {
+                        c0_j_per_k: c0 * frac,
+                        slope_j_per_k2: slope * frac,
+                        reference_k: tref,
+                    }),
+                    f.positive("temperature_k", Dimension::TEMPERATURE)?,
+                )
+            }
+            "arithmetic" => (
+                ThermalKind::Arithmetic,
+                f.positive("temperature_k", Dimension::TEMPERATURE)?,
+            ),
+            "boundary" => {
+                let s = f.req_source("temperature_k", Dimension::TEMPERATURE, &names)?;
+                let k = match s {
+                    Source::Signal(k) => k,
+                    Source::Value(v) => constant_signal(&mut signals, format!("{n}.temperature"), v),
+                };
+                let t0 = signals[k].initial_value();
+                (ThermalKind::Boundary { temperature: k }, t0)
+            }
+            other => {
+                return Err(f.err(
+                    "type",
+                    format!("unknown node type '{other}' (known: diffusion, arithmetic, boundary)"),
+                ))
+            }
+        };
+        f.finish()?;
+        thermal_nodes.push(ThermalNode {
+            name: n,
+            kind,
+            initial_k: t0,
+            first_state: 0,
+        });
+    }
+
+    let mut components: Vec<Box<dyn Component>> = Vec::new();
+    let mut ties_seen: BTreeSet<(usize, usize)> = BTreeSet::new();
+    let mut drivers: HashMap<usize, String> = HashMap::new();
+    for (i, t) in tables(&root, "component", file)?.iter().enumerate() {
+        let (n, ty) = name_type(t, "component", i, file)?;
+        unique(&n, &format!("component '{n}'"))?;
+        let mut f = Fields::new(file, format!("component '{n}' ({ty})"), t);
+        let c = read_component(&mut f, &n, &ty, &names, &fluid_nodes)?;
+        f.finish()?;
+        let ports = c.ports();
+        // a path may not connect a lump to itself
+        if ports.len() >= 2 && ports[0] == ports[1] {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: format!("component '{n}' ({ty})"),
+                message: "doubly connected: both ports name the same lump or node".into(),
+            });
+        }
+        if ty == "tie" {
+            if let [Port::Fluid(a), Port::Thermal(b)] = ports[..] {
+                if !ties_seen.insert((a, b)) {
+                    return Err(CircuitError::Field {
+                        file: file.into(),
+                        place: format!("component '{n}' (tie)"),
+                        message: format!(
+                            "a second tie between lump '{}' and node '{}': a film is counted once",
+                            fluid_nodes[a].name, thermal_nodes[b].name
+                        ),
+                    });
+                }
+            }
+        }
+        let mut driven = Vec::new();
+        c.drive_volumes(0.0, &vec![0.0; signals.len()], &signals, &mut driven);
+        for (lump, _, _) in driven {
+            if let Some(other) = drivers.insert(lump, n.clone()) {
+                return Err(CircuitError::Field {
+                    file: file.into(),
+                    place: format!("component '{n}' ({ty})"),
+                    message: format!(
+                        "doubly connected: lump '{}' is already driven by '{other}'",
+                        fluid_nodes[lump].name
+                    ),
+                });
+            }
+        }
+        components.push(c);
+    }
+    // every lump and node connected; driven volumes driven
+    let mut connected_f = vec![false; fluid_nodes.len()];
+    let mut connected_t = vec![false; thermal_nodes.len()];
+    for c in &components {
+        for p in c.ports() {
+            match p {
+                Port::Fluid(i) => connected_f[i] = true,
+                Port::Thermal(j) => connected_t[j] = true,
+            }
+        }
+    }
+    for s in &signals {
+        for p in s.measured_ports() {
+            match p {
+                Port::Fluid(i) => connected_f[i] = true,
+                Port::Thermal(j) => connected_t[j] = true,
+            }
+        }
+    }
+    for (i, node) in fluid_nodes.iter().enumerate() {
+        if !connected_f[i] {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: format!("lump '{}'", node.name),
+                message: "dangling: no component connects to it".into(),
+            });
+        }
+        let driven_law = matches!(
+            node.kind,
+            FluidKind::Tank(VolumeLaw::Driven)
+                | FluidKind::Imposed {
+                    volume: VolumeLaw::Driven,
+                    ..
+                }
+        );
+        if driven_law && !drivers.contains_key(&i) {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: format!("lump '{}'.volume_m3", node.name),
+                message: "\"driven\" but no component (cylinder) drives it".into(),
+            });
+        }
+        if !driven_law && drivers.contains_key(&i) {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: format!("lump '{}'.volume_m3", node.name),
+                message: format!("driven by '{}' but its volume is not \"driven\"", drivers[&i]),
+            });
+        }
+    }
+    for (j, node) in thermal_nodes.iter().enumerate() {
+        if !connected_t[j] {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: format!("node '{}'", node.name),
+                message: "dangling: no component connects to it".into(),
+            });
+        }
+    }
+
+    let mut plots = Vec::new();
+    for (i, t) in tables(&root, "plot", file)?.iter().enumerate() {
+        let name = t
+            .get("name")
+            .and_then(|v| v.as_str())
+            .map(String::from)
+            .unwrap_or(format!("plot{i}"));
+        let mut f = Fields::new(file, format!("plot '{name}'"), t);
+        let title = f.string("title")?.unwrap_or_else(|| name.clone());
+        let vars = match f.raw("variables") {
+            Some(toml::Value::Array(a)) => a
+                .iter()
+                .filter_map(|v| v.as_str().map(String::from))
+                .collect::<Vec<_>>(),
+            _ => return Err(f.err("variables", "missing: a list of output column names")),
+        };
+        f.finish()?;
+        plots.push(PlotRequest {
+            name,
+            title,
+            variables: vars,
+        });
+    }
+    let system = System::new(props, fluid_nodes, thermal_nodes, components, signals, settings);
+    // plot variables must exist
+    let cols = super::run::columns(&system);
+    for p in &plots {
+        for v in &p.variables {
+            if !cols.contains(v) {
+                return Err(CircuitError::Field {
+                    file: file.into(),
+                    place: format!("plot '{}'.variables", p.name),
+                    message: format!("no output '{v}'"),
+                });
+            }
+        }
+    }
+    Ok(Circuit {
+        name,
+        file: file.into(),
+        system,
+        run,
+        plots,
+    })
+}
+
+fn volume_law(f: &mut Fields) -> Result<VolumeLaw, CircuitError> {
+    match f.raw("volume_m3") {
+        Some(toml::Value::String(s)) if s == "driven" => Ok(VolumeLaw::Driven),
+        Some(_) => {
+            let v = f.positive("volume_m3", Dimension::VOLUME)?;
+            Ok(VolumeLaw::Fixed(v))
+        }
+        None => Err(f.err(
+            "volume_m3",
+            "missing (a volume, or \"driven\" for a cylinder chamber)",
+        )),
+    }
+}
+
+fn measure(f: &mut Fields, names: &Names) -> Result<Measure, CircuitError> {
+    let s = f.req_string("measure")?;
+    let (obj, var) = s.rsplit_once('.').ok_or_else(|| f.err("measure", format!("'{s}': expected 'lump.temperature_k', 'lump.pressure_pa', 'node.temperature_k' or 'signal.value'")))?;
+    match var {
+        "temperature_k" => {
+            if let Some(&i) = names.lumps.get(obj) {
+                return Ok(Measure::FluidTemperature(i));
+            }
+            if let Some(&j) = names.nodes.get(obj) {
+                return Ok(Measure::ThermalTemperature(j));
+            }
+        }
+        "pressure_pa" => {
+            if let Some(&i) = names.lumps.get(obj) {
+                return Ok(Measure::FluidPressure(i));
+            }
+        }
+        "value" => {
+            if let Some(&k) = names.signals.get(obj) {
+                return Ok(Measure::Signal(k));
+            }
+        }
+        _ => {}
+    }
+    Err(f.err("measure", format!("'{s}' names nothing measurable")))
+}
+
+fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<SignalKind, CircuitError> {
+    Ok(match ty {
+        "constant" => SignalKind::Constant(f.req("value", Dimension::NONE)?),
+        "table" => {
+            let time_s = f.array("time_s", Dimension::TIME)?;
+            let values = f.array("values", Dimension::NONE)?;
+            if time_s.len() != values.len() || time_s.is_empty() {
+                return Err(f.err("values", format!("{} values for {} times", values.len(), time_s.len())));
+            }
+            if let Some(k) = time_s.windows(2).position(|w| !(w[1] > w[0])) {
+                return Err(f.err("time_s", format!("times must increase: entry {} ({}) after {}", k + 1, time_s[k + 1], time_s[k])));
+            }
+            let interpolation = interpolation(f)?;
+            let period_s = f.opt("period_s", Dimension::TIME)?;
+            SignalKind::Table {
+                time_s,
+                values,
+                interpolation,
+                period_s,
+            }
+        }
+        "csv" => {
+            let rel = f.req_string("file")?;
+            let path = base.join(&rel);
+            let tcol = f.req_string("time_column")?;
+            let vcol = f.req_string("value_column")?;
+            let table = crate::fit::csv::read(
+                &path,
+                &[
+                    crate::fit::csv::Request::time(&tcol),
+                    crate::fit::csv::Request::new(&vcol, "input", &all_dimensions()),
+                ],
+            )
+            .map_err(|e| f.err("file", e.to_string()))?;
+            let interpolation = interpolation(f)?;
+            SignalKind::Table {
+                time_s: table.columns[0].values.clone(),
+                values: table.columns[1].values.clone(),
+                interpolation,
+                period_s: f.opt("period_s", Dimension::TIME)?,
+            }
+        }
+        "sine" => SignalKind::Sine {
+            offset: f.opt("offset", Dimension::NONE)?.unwrap_or(0.0),
+            amplitude: f.req("amplitude", Dimension::NONE)?,
+            period_s: f.positive("period_s", Dimension::TIME)?,
+            phase_rad: f.opt("phase_rad", Dimension::NONE)?.unwrap_or(0.0),
+            start_s: f.opt("start_s", Dimension::TIME)?.unwrap_or(f64::NEG_INFINITY),
+            stop_s: f.opt("stop_s", Dimension::TIME)?.unwrap_or(f64::INFINITY),
+        },
+        "gain" => SignalKind::Gain {
+            input: f.signal("input", names)?,
+            gain: f.req("gain", Dimension::NONE)?,
+            offset: f.opt("offset", Dimension::NONE)?.unwrap_or(0.0),
+        },
+        "duty-cycle" => {
+            let duty = f.req_source("duty", Dimension::NONE, names)?;
+            SignalKind::DutyCycle {
+                period_s: f.positive("period_s", Dimension::TIME)?,
+                lag_s: f.non_negative("lag_s", Dimension::TIME, Some(0.0))?,
+                start_s: f.opt("start_s", Dimension::TIME)?.unwrap_or(0.0),
+                duty,
+                held: 0.0,
+                on: false,
+                period_start: f64::NEG_INFINITY,
+            }
+        }
+        "pid" => {
+            let measured = measure(f, names)?;
+            let setpoint = f.req_source("setpoint", Dimension::NONE, names)?;
+            let kp = f.req("kp", Dimension::NONE)?;
+            let ti_s = f.opt("ti_s", Dimension::TIME)?.unwrap_or(f64::INFINITY);
+            if !(ti_s > 0.0) {
+                return Err(f.err("ti_s", format!("must be > 0, got {ti_s}")));
+            }
+            let min = f.req("output_min", Dimension::NONE)?;
+            let max = f.req("output_max", Dimension::NONE)?;
+            if !(max > min) {
+                return Err(f.err("output_max", format!("must exceed output_min = {min}, got {max}")));
+            }
+            let sample = f.opt("sample_period_s", Dimension::TIME)?;
+            if let Some(s) = sample {
+                if !(s > 0.0) {
+                    return Err(f.err("sample_period_s", format!("must be > 0, got {s}")));
+                }
+            }
+            let bias = f.opt("bias", Dimension::NONE)?.unwrap_or(0.0);
+            let initial_integral = f.opt("initial_integral", Dimension::NONE)?.unwrap_or(0.0);
+            SignalKind::Pid {
+                measured,
+                setpoint,
+                kp,
+                ti_s,
+                bias,
+                min,
+                max,
+                sample_period_s: sample,
+                start_s: f.opt("start_s", Dimension::TIME)?.unwrap_or(0.0),
+                integral: initial_integral,
+                held: bias.clamp(min, max),
+                initial_integral,
+            }
+        }
+        "threshold" => {
+            let measured = measure(f, names)?;
+            let on_above = f.req("on_above", Dimension::NONE)?;
+            let off_below = f.req("off_below", Dimension::NONE)?;
+            if !(off_below <= on_above) {
+                return Err(f.err("off_below", format!("must be <= on_above = {on_above}, got {off_below}")));
+            }
+            SignalKind::Threshold {
+                measured,
+                on_above,
+                off_below,
+                on: false,
+            }
+        }
+        other => {
+            return Err(f.err(
+                "type",
+                format!("unknown signal type '{other}' (known: constant, table, csv, sine, gain, duty-cycle, pid, threshold)"),
+            ))
+        }
+    })
+}
+
+fn all_dimensions() -> Vec<Dimension> {
+    vec![
+        Dimension::NONE,
+        Dimension::PRESSURE,
+        Dimension::TEMPERATURE,
+        Dimension::VOLUME_FLOW,
+        Dimension::MASS_FLOW,
+        Dimension::POWER,
+        Dimension::LENGTH,
+        Dimension::FREQUENCY,
+        Dimension::HEAT_TRANSFER_COEFFICIENT,
+        Dimension::CONDUCTANCE,
+    ]
+}
+
+fn interpolation(f: &mut Fields) -> Result<Interpolation, CircuitError> {
+    match f.string("interpolation")?.as_deref() {
+        None | Some("linear") => Ok(Interpolation::Linear),
+        Some("step") => Ok(Interpolation::Step),
+        Some(o) => Err(f.err("interpolation", format!("'{o}': expected 'linear' or 'step'"))),
+    }
+}
+
+fn path_ends(f: &mut Fields, names: &Names) -> Result<(usize, usize), CircuitError> {
+    Ok((f.lump("from", names)?, f.lump("to", names)?))
+}
+
+fn geometry(f: &mut Fields) -> Result<TubeGeometry, CircuitError> {
+    let d = f.positive("diameter_m", Dimension::LENGTH)?;
+    let area = f
+        .opt("flow_area_m2", Dimension::AREA)?
+        .unwrap_or(std::f64::consts::PI * d * d / 4.0);
+    Ok(TubeGeometry {
+        length_m: f.positive("length_m", Dimension::LENGTH)?,
+        diameter_m: d,
+        area_m2: area,
+        roughness_m: f.non_negative("roughness_m", Dimension::LENGTH, Some(0.0))?,
+        k_factor: f.non_negative("k_factor", Dimension::NONE, Some(0.0))?,
+    })
+}
+
+fn read_component(
+    f: &mut Fields,
+    name: &str,
+    ty: &str,
+    names: &Names,
+    lumps: &[FluidNode],
+) -> Result<Box<dyn Component>, CircuitError> {
+    let n = name.to_string();
+    Ok(match ty {
+        "conductor" => Box::new(Conductor {
+            name: n,
+            a: f.port("a", names)?,
+            b: f.port("b", names)?,
+            conductance_w_per_k: f.req_source("conductance_w_per_k", Dimension::CONDUCTANCE, names)?,
+        }),
+        "pipe-wall" => {
+            // cylindrical wall conduction G = 2π L k / ln(d_o/d_i) (PHYSICS.md 2.1 R2)
+            let a = f.port("a", names)?;
+            let b = f.port("b", names)?;
+            let di = f.positive("inner_diameter_m", Dimension::LENGTH)?;
+            let d_o = f.positive("outer_diameter_m", Dimension::LENGTH)?;
+            if di >= d_o {
+                return Err(f.err(
+                    "inner_diameter_m",
+                    format!("inner diameter {di} m must be less than the outer diameter {d_o} m"),
+                ));
+            }
+            let l = f.positive("length_m", Dimension::LENGTH)?;
+            let k = f.positive("conductivity_w_per_m_k", Dimension::CONDUCTIVITY)?;
+            let g = 2.0 * std::f64::consts::PI * l * k / (d_o / di).ln();
+            Box::new(Conductor {
+                name: n,
+                a,
+                b,
+                conductance_w_per_k: Source::Value(g),
+            })
+        }
+        "radiation" => {
+            let a = f.port("a", names)?;
+            let b = f.port("b", names)?;
+            let gr = match f.opt("gr_m2", Dimension::AREA)? {
+                Some(g) => g,
+                None => {
+                    let eps = f.positive("emissivity", Dimension::NONE)?;
+                    if eps > 1.0 {
+                        return Err(f.err("emissivity", format!("must be <= 1, got {eps}")));
+                    }
+                    let area = f.positive("area_m2", Dimension::AREA)?;
+                    let vf = f.opt("view_factor", Dimension::NONE)?.unwrap_or(1.0);
+                    eps * area * vf
+                }
+            };
+            if !(gr >= 0.0) {
+                return Err(f.err("gr_m2", format!("must be >= 0, got {gr}")));
+            }
+            Box::new(Radiation {
+                name: n,
+                a,
+                b,
+                gr_m2: gr,
+            })
+        }
+        "convection" => {
+            let surface = f.port("surface", names)?;
+            let air = f.port("air", names)?;
+            let area = f.positive("area_m2", Dimension::AREA)?;
+            let law = if f.has("h_w_per_m2_k") {
+                ConvectionLaw::Fixed(f.req_source(
+                    "h_w_per_m2_k",
+                    Dimension::HEAT_TRANSFER_COEFFICIENT,
+                    names,
+                )?)
+            } else {
+                let geom = f.req_string("geometry")?;
+                ConvectionLaw::Free(match geom.as_str() {
+                    "horizontal-cylinder" => Surface::HorizontalCylinder {
+                        diameter_m: f.positive("diameter_m", Dimension::LENGTH)?,
+                    },
+                    "vertical-plate" => Surface::VerticalPlate {
+                        height_m: f.positive("height_m", Dimension::LENGTH)?,
+                    },
+                    "horizontal-plate-up" | "horizontal-plate-down" => Surface::HorizontalPlate {
+                        length_m: f.positive("length_m", Dimension::LENGTH)?,
+                        hot_side_up: geom == "horizontal-plate-up",
+                    },
+                    o => {
+                        return Err(f.err(
+                            "geometry",
+                            format!("'{o}' (known: horizontal-cylinder, vertical-plate, horizontal-plate-up, horizontal-plate-down), or give h_w_per_m2_k"),
+                        ))
+                    }
+                })
+            };
+            Box::new(Convection {
+                name: n,
+                surface,
+                air,
+                area_m2: area,
+                law,
+            })
+        }
+        "tie" => {
+            let lump = f.lump("lump", names)?;
+            let node = f.node("node", names)?;
+            let law = if f.has("ua_w_per_k") {
+                TieLaw::Fixed(f.req_source("ua_w_per_k", Dimension::CONDUCTANCE, names)?)
+            } else {
+                let corr = f.req_string("correlation")?;
+                if corr != "duct" {
+                    return Err(f.err(
+                        "correlation",
+                        format!("'{corr}': known: duct (PHYSICS.md 2.3); or give ua_w_per_k"),
+                    ));
+                }
+                let d = f.positive("diameter_m", Dimension::LENGTH)?;
+                TieLaw::Duct {
+                    diameter_m: d,
+                    length_m: f.positive("length_m", Dimension::LENGTH)?,
+                    flow_area_m2: f
+                        .opt("flow_area_m2", Dimension::AREA)?
+                        .unwrap_or(std::f64::consts::PI * d * d / 4.0),
+                    wetted_area_m2: f.positive("wetted_area_m2", Dimension::AREA)?,
+                }
+            };
+            Box::new(Tie {
+                name: n,
+                lump,
+                node,
+                law,
+            })
+        }
+        "heater" => Box::new(Heater {
+            name: n,
+            port: f.port("to", names)?,
+            power_w: f.req_source("power_w", Dimension::POWER, names)?,
+        }),
+        "stube" => {
+            let (a, b) = path_ends(f, names)?;
+            Box::new(Stube {
+                name: n,
+                a,
+                b,
+                geometry: geometry(f)?,
+                head_pa: f
+                    .source("head_pa", Dimension::PRESSURE, names)?
+                    .unwrap_or(Source::Value(0.0)),
+            })
+        }
+        "tube" => {
+            let (a, b) = path_ends(f, names)?;
+            Box::new(Tube {
+                name: n,
+                a,
+                b,
+                geometry: geometry(f)?,
+                head_pa: f
+                    .source("head_pa", Dimension::PRESSURE, names)?
+                    .unwrap_or(Source::Value(0.0)),
+                initial_mass_flow_kg_per_s: f
+                    .opt("initial_mass_flow_kg_per_s", Dimension::MASS_FLOW)?
+                    .unwrap_or(0.0),
+            })
+        }
+        "orifice" => {
+            let (a, b) = path_ends(f, names)?;
+            Box::new(Orifice {
+                name: n,
+                a,
+                b,
+                cda_m2: f.req_source("cda_m2", Dimension::AREA, names)?,
+                transition_pa: f.opt("transition_pa", Dimension::PRESSURE)?.unwrap_or(100.0),
+            })
+        }
+        "mass-flow" => {
+            let (a, b) = path_ends(f, names)?;
+            Box::new(FlowSource {
+                name: n,
+                a,
+                b,
+                flow: SetFlow::Mass(f.req_source("mass_flow_kg_per_s", Dimension::MASS_FLOW, names)?),
+            })
+        }
+        "volume-flow" => {
+            let (a, b) = path_ends(f, names)?;
+            Box::new(FlowSource {
+                name: n,
+                a,
+                b,
+                flow: SetFlow::Volume(f.req_source("volume_flow_m3_per_s", Dimension::VOLUME_FLOW, names)?),
+            })
+        }
+        "check-valve" => {
+            let (a, b) = path_ends(f, names)?;
+            let crack = f.non_negative("crack_pressure_pa", Dimension::PRESSURE, None)?;
+            let full = f.req("full_open_pressure_pa", Dimension::PRESSURE)?;
+            if !(full > crack) {
+                return Err(f.err(
+                    "full_open_pressure_pa",
+                    format!("must exceed crack_pressure_pa = {crack}, got {full}"),
+                ));
+            }
+            Box::new(CheckValve {
+                name: n,
+                a,
+                b,
+                crack_pa: crack,
+                full_open_pa: full,
+                cda_m2: f.positive("cda_m2", Dimension::AREA)?,
+                leakage_m3_per_s_pa: f.non_negative("leakage_m3_per_s_pa", Dimension::NONE, Some(1e-13))?,
+                transition_pa: f.opt("transition_pa", Dimension::PRESSURE)?.unwrap_or(100.0),
+            })
+        }
+        "relief-valve" => {
+            let (a, b) = path_ends(f, names)?;
+            Box::new(ReliefValve {
+                name: n,
+                a,
+                b,
+                crack_pa: f.positive("crack_pressure_pa", Dimension::PRESSURE)?,
+                gain_m3_per_s_pa: f.positive("flow_gain_m3_per_s_pa", Dimension::NONE)?,
+                smoothing_pa: f.opt("smoothing_pa", Dimension::PRESSURE)?.unwrap_or(1e3),
+                leakage_m3_per_s_pa: f.non_negative("leakage_m3_per_s_pa", Dimension::NONE, Some(1e-13))?,
+            })
+        }
+        "pump" => {
+            let inlet = f.lump("inlet", names)?;
+            let outlet = f.lump("outlet", names)?;
+            let case = f.opt_lump("case", names)?;
+            let vd = f.positive("displacement_m3_per_rev", Dimension::VOLUME)?;
+            let speed = f.req_source("speed_rad_per_s", Dimension::FREQUENCY, names)?;
+            let x = f
+                .source("displacement_fraction", Dimension::NONE, names)?
+                .unwrap_or(Source::Value(1.0));
+            let leakage = match f.string("leakage")?.as_deref() {
+                None | Some("none") => Leakage::None,
+                Some("wilson") => Leakage::Wilson {
+                    laminar: f.non_negative("leakage_laminar_coefficient", Dimension::NONE, None)?,
+                    speed: f.non_negative("leakage_speed_coefficient", Dimension::NONE, Some(0.0))?,
+                },
+                Some("power-law") => Leakage::PowerLaw {
+                    reference_flow_m3_per_s: f
+                        .positive("case_drain_reference_flow_m3_per_s", Dimension::VOLUME_FLOW)?,
+                    reference_temperature_k: f
+                        .positive("case_drain_reference_temperature_k", Dimension::TEMPERATURE)?,
+                    exponent: f.req("case_drain_exponent", Dimension::NONE)?,
+                    discharge_coefficient: f.non_negative(
+                        "case_drain_discharge_coefficient",
+                        Dimension::NONE,
+                        Some(0.0),
+                    )?,
+                    discharge_reference_m3_per_s: f
+                        .opt("case_drain_discharge_reference_m3_per_s", Dimension::VOLUME_FLOW)?
+                        .unwrap_or(1.0),
+                },
+                Some("efficiency") => {
+                    let e = f.positive("volumetric_efficiency", Dimension::NONE)?;
+                    if e > 1.0 {
+                        return Err(f.err("volumetric_efficiency", format!("must be <= 1, got {e}")));
+                    }
+                    Leakage::Efficiency(e)
+                }
+                Some(o) => {
+                    return Err(f.err(
+                        "leakage",
+                        format!("'{o}' (known: none, wilson, power-law, efficiency)"),
+                    ))
+                }
+            };
+            let torque_loss = match f.string("torque_loss")?.as_deref() {
+                None | Some("none") => TorqueLoss::None,
+                Some("wilson") => TorqueLoss::Wilson {
+                    viscous: f.non_negative("torque_viscous_coefficient", Dimension::NONE, None)?,
+                    friction: f.non_negative("torque_friction_coefficient", Dimension::NONE, None)?,
+                    constant_n_m: f.non_negative("torque_constant_n_m", Dimension::NONE, Some(0.0))?,
+                },
+                Some("efficiency") => {
+                    let e = f.positive("hydromechanical_efficiency", Dimension::NONE)?;
+                    if e > 1.0 {
+                        return Err(f.err("hydromechanical_efficiency", format!("must be <= 1, got {e}")));
+                    }
+                    TorqueLoss::Efficiency(e)
+                }
+                Some(o) => {
+                    return Err(f.err("torque_loss", format!("'{o}' (known: none, wilson, efficiency)")))
+                }
+            };
+            let case_heat = match (
+                f.opt("case_heat_fraction", Dimension::NONE)?,
+                f.opt("case_heat_share_of_total_loss", Dimension::NONE)?,
+            ) {
+                (Some(x), None) => CaseHeat::Fraction(x),
+                (None, Some(s)) => CaseHeat::ShareOfTotal(s),
+                (None, None) => CaseHeat::Fraction(0.0),
+                _ => {
+                    return Err(f.err(
+                        "case_heat_fraction",
+                        "give case_heat_fraction or case_heat_share_of_total_loss, not both",
+                    ))
+                }
+            };
+            let share = match case_heat {
+                CaseHeat::Fraction(x) | CaseHeat::ShareOfTotal(x) => x,
+            };
+            if !(0.0..=1.0).contains(&share) {
+                return Err(f.err("case_heat_fraction", format!("must be in [0, 1], got {share}")));
+            }
+            if case.is_none() && share > 0.0 {
+                return Err(f.err("case", "a loss-heat share to the case needs a case lump"));
+            }
+            Box::new(Pump {
+                name: n,
+                inlet,
+                outlet,
+                case,
+                displacement_m3_per_rev: vd,
+                speed_rad_per_s: speed,
+                displacement_fraction: x,
+                leakage,
+                torque_loss,
+                case_heat,
+            })
+        }
+        "cylinder" => {
+            let a = f.lump("chamber_a", names)?;
+            let b = f.lump("chamber_b", names)?;
+            let bore = f.positive("bore_m", Dimension::LENGTH)?;
+            let rod = f.positive("rod_m", Dimension::LENGTH)?;
+            if rod >= bore {
+                return Err(f.err(
+                    "rod_m",
+                    format!("rod diameter {rod} m must be less than the bore {bore} m"),
+                ));
+            }
+            let _ = lumps;
+            Box::new(Cylinder {
+                name: n,
+                chamber_a: a,
+                chamber_b: b,
+                bore_m: bore,
+                rod_m: rod,
+                stroke_m: f.positive("stroke_m", Dimension::LENGTH)?,
+                dead_volume_a_m3: f.positive("dead_volume_a_m3", Dimension::VOLUME)?,
+                dead_volume_b_m3: f.positive("dead_volume_b_m3", Dimension::VOLUME)?,
+                position: f.signal("position_m", names)?,
+                leakage_m3_per_s_pa: f.non_negative("leakage_m3_per_s_pa", Dimension::NONE, Some(0.0))?,
+                minimum_volume_m3: f.positive("minimum_volume_m3", Dimension::VOLUME)?,
+            })
+        }
+        "cooler" => Box::new(Cooler {
+            name: n,
+            lump: f.lump("lump", names)?,
+            inlet: f.lump("inlet", names)?,
+            air: f.port("air", names)?,
+            a_w_per_k: f.non_negative("a_w_per_k", Dimension::CONDUCTANCE, None)?,
+            b_w_per_k: f.non_negative("b_w_per_k", Dimension::CONDUCTANCE, None)?,
+            fan_pressure_pa: f.req_source("fan_pressure_pa", Dimension::PRESSURE, names)?,
+            reference_pressure_pa: f
+                .opt("reference_pressure_pa", Dimension::PRESSURE)?
+                .unwrap_or(15e5),
+            reference_flow_m3_per_s: f
+                .opt("reference_flow_m3_per_s", Dimension::VOLUME_FLOW)?
+                .unwrap_or(5.54e-4),
+        }),
+        other => {
+            return Err(f.err(
+                "type",
+                format!(
+                    "unknown component type '{other}' (known: {})",
+                    COMPONENT_TYPES.join(", ")
+                ),
+            ))
+        }
+    })
+}
+
+/// Apply `"section-or-name.field" = value` overrides: a name of a lump, node, component or
+/// signal, or `simulation`/`circuit`, then a field.
+fn apply_overrides(
+    root: &mut toml::Table,
+    overrides: &BTreeMap<String, f64>,
+    file: &Path,
+) -> Result<(), CircuitError> {
+    for (key, value) in overrides {
+        let (obj, field) = key.rsplit_once('.').ok_or_else(|| CircuitError::Field {
+            file: file.into(),
+            place: key.clone(),
+            message: "an override is 'name.field'".into(),
+        })?;
+        let mut done = false;
+        if obj == "simulation" || obj == "circuit" {
+            if let Some(toml::Value::Table(t)) = root.get_mut(obj) {
+                t.insert(field.to_string(), toml::Value::Float(*value));
+                done = true;
+            }
+        }
+        for section in ["lump", "node", "component", "signal"] {
+            if let Some(toml::Value::Array(a)) = root.get_mut(section) {
+                for v in a.iter_mut() {
+                    if let Some(t) = v.as_table_mut() {
+                        if t.get("name").and_then(|n| n.as_str()) == Some(obj) {
+                            if !t.contains_key(field) {
+                                return Err(CircuitError::Field {
+                                    file: file.into(),
+                                    place: key.clone(),
+                                    message: format!("'{obj}' has no field '{field}' to vary"),
+                                });
+                            }
+                            t.insert(field.to_string(), toml::Value::Float(*value));
+                            done = true;
+                        }
+                    }
+                }
+            }
+        }
+        if !done {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: key.clone(),
+                message: format!("no lump, node, component or signal named '{obj}'"),
+            });
+        }
+    }
+    Ok(())
+}

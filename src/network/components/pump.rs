@@ -1,0 +1,235 @@
+//! Pump or motor with displacement, speed and losses, with the two-volume outlet/case split of
+//! PHYSICS.md 4.1 ([E §4.4], Eq 16–17) and the case-drain law and loss-heat share of [T]
+//! (PHYSICS.md 6.4 item 5).
+//!
+//! ```text
+//! Q_geo = x V_d ω / 2π               (x: displacement fraction, signed for over-centre units)
+//! ṁ_geo = ρ_up Q_geo                 inlet → outlet (CV I), carrying the inlet enthalpy
+//! ṁ_s   = ρ_out Q_s                  outlet (CV I) → case (CV II), carrying h of CV I: the
+//!                                    throttling to case pressure heats the case flow by itself
+//! P_sh  = ω x V_d Δp / 2π + |ω| M_loss,   Δp = p_out − p_in  (power to the fluid, PHYSICS.md 0.3;
+//!                                    negative for a motor, whose losses still heat the fluid)
+//! ```
+//!
+//! The mechanical loss `L_m = |ω| M_loss` is heat: a fraction f goes to the case lump, the rest
+//! to the outlet lump. f is either given (`case_heat_fraction`, PHYSICS.md 4.1 extension, 0 for
+//! [E]) or set so that the case receives a given share s of *all* loss heat, the leakage
+//! throttling `L_v = Q_s (p_out − p_case)` included ("count each watt once", PHYSICS.md 6.4):
+//! `f = clamp((s (L_v + L_m) − L_v)/L_m, 0, 1)` (s = 0.77 in [T]).
+//!
+//! Leakage Q_s: Wilson laminar + speed terms `C_s (V_d/2π) Δp/μ + C_st (V_d/2π) |ω|`
+//! (PHYSICS.md 4.1.1), the case-drain power law `Q_ref (T/T_ref)^n (1 + k_Q Q_d/Q_d,max)` of [T]
+//! (T of CV I, absolute), or a volumetric efficiency `Q_s = (1 − η_v) |Q_geo|`.
+//! Torque loss: Wilson `C_v μ |ω| V_d/2π + C_f |Δp| V_d/2π + M_c`, or a hydro-mechanical
+//! efficiency (`M_loss = |M_ideal| (1/η − 1)` pumping, `|M_ideal| (1 − η)` motoring).
+//! Without a case port the leakage returns to the inlet.
+
+use crate::network::bdf::EvalError;
+use crate::network::port::Port;
+use crate::network::signal::Source;
+use crate::network::system::{Component, Ctx};
+use std::f64::consts::PI;
+
+/// Volumetric loss law.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Leakage {
+    /// None.
+    None,
+    /// Wilson: laminar coefficient C_s and speed coefficient C_st.
+    Wilson {
+        /// C_s.
+        laminar: f64,
+        /// C_st.
+        speed: f64,
+    },
+    /// Case-drain power law of [T].
+    PowerLaw {
+        /// Q_ref (m³/s) at T_ref and zero discharge.
+        reference_flow_m3_per_s: f64,
+        /// T_ref (K).
+        reference_temperature_k: f64,
+        /// Exponent n.
+        exponent: f64,
+        /// k_Q.
+        discharge_coefficient: f64,
+        /// Q_d,max (m³/s).
+        discharge_reference_m3_per_s: f64,
+    },
+    /// Q_s = (1 − η_v)|Q_geo|.
+    Efficiency(f64),
+}
+
+/// Torque loss law.
+#[derive(Debug, Clone, PartialEq)]
+pub enum TorqueLoss {
+    /// None.
+    None,
+    /// Wilson: viscous C_v, Coulomb C_f, constant M_c (N m).
+    Wilson {
+        /// C_v.
+        viscous: f64,
+        /// C_f.
+        friction: f64,
+        /// M_c (N m).
+        constant_n_m: f64,
+    },
+    /// Hydro-mechanical efficiency.
+    Efficiency(f64),
+}
+
+/// Where the mechanical loss heat goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CaseHeat {
+    /// A fixed fraction of the mechanical loss.
+    Fraction(f64),
+    /// A share of all loss heat (mechanical and leakage throttling).
+    ShareOfTotal(f64),
+}
+
+/// A pump or motor.
+#[derive(Debug, Clone)]
+pub struct Pump {
+    /// Name.
+    pub name: String,
+    /// Inlet lump.
+    pub inlet: usize,
+    /// Outlet lump (CV I).
+    pub outlet: usize,
+    /// Case lump (CV II).
+    pub case: Option<usize>,
+    /// V_d (m³/rev).
+    pub displacement_m3_per_rev: f64,
+    /// ω (rad/s).
+    pub speed_rad_per_s: Source,
+    /// x ∈ [−1, 1].
+    pub displacement_fraction: Source,
+    /// Leakage.
+    pub leakage: Leakage,
+    /// Torque loss.
+    pub torque_loss: TorqueLoss,
+    /// Loss heat to the case.
+    pub case_heat: CaseHeat,
+}
+
+impl Component for Pump {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn ports(&self) -> Vec<Port> {
+        let mut p = vec![Port::Fluid(self.inlet), Port::Fluid(self.outlet)];
+        if let Some(c) = self.case {
+            p.push(Port::Fluid(c));
+        }
+        p
+    }
+    fn signals(&self) -> Vec<usize> {
+        super::signal_list(&[self.speed_rad_per_s, self.displacement_fraction])
+    }
+    fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
+        let w = super::value(self.speed_rad_per_s, ctx.signals);
+        let x = super::value(self.displacement_fraction, ctx.signals);
+        let vd = self.displacement_m3_per_rev / (2.0 * PI);
+        let (inl, out) = (ctx.fluid[self.inlet], ctx.fluid[self.outlet]);
+        let q_geo = x * vd * w;
+        let rho_up = if q_geo >= 0.0 { inl.rho } else { out.rho };
+        let dp = out.p - inl.p;
+        let mu = || {
+            ctx.props.viscosity(out.p, out.t).ok_or_else(|| EvalError {
+                message: format!("fluid '{}' has no viscosity model", ctx.props.name()),
+            })
+        };
+        let q_geo_abs = q_geo.abs();
+        let q_s = match &self.leakage {
+            Leakage::None => 0.0,
+            Leakage::Wilson { laminar, speed } => laminar * vd * dp.abs() / mu()? + speed * vd * w.abs(),
+            Leakage::PowerLaw {
+                reference_flow_m3_per_s,
+                reference_temperature_k,
+                exponent,
+                discharge_coefficient,
+                discharge_reference_m3_per_s,
+            } => {
+                let qd = q_geo_abs;
+                reference_flow_m3_per_s
+                    * (out.t / reference_temperature_k).powf(*exponent)
+                    * (1.0 + discharge_coefficient * qd / discharge_reference_m3_per_s)
+            }
+            Leakage::Efficiency(eta) => (1.0 - eta) * q_geo_abs,
+        };
+        let m_ideal = x * vd * dp;
+        let m_loss = match &self.torque_loss {
+            TorqueLoss::None => 0.0,
+            TorqueLoss::Wilson {
+                viscous,
+                friction,
+                constant_n_m,
+            } => {
+                if w == 0.0 {
+                    0.0
+                } else {
+                    viscous * mu()? * w.abs() * vd + friction * dp.abs() * vd + constant_n_m
+                }
+            }
+            TorqueLoss::Efficiency(eta) => {
+                let pumping = m_ideal * w >= 0.0;
+                if pumping {
+                    m_ideal.abs() * (1.0 / eta - 1.0)
+                } else {
+                    m_ideal.abs() * (1.0 - eta)
+                }
+            }
+        };
+        let p_ideal = m_ideal * w;
+        let l_m = m_loss * w.abs();
+        ctx.flow(self.inlet, self.outlet, rho_up * q_geo);
+        // leakage from the high-pressure side (DC pumps are over-centre, PHYSICS.md 4.1)
+        let (high, low_p) = if out.p >= inl.p {
+            (self.outlet, inl.p)
+        } else {
+            (self.inlet, out.p)
+        };
+        let leak_to = self.case.unwrap_or(if high == self.outlet {
+            self.inlet
+        } else {
+            self.outlet
+        });
+        let rho_h = ctx.fluid[high].rho;
+        ctx.flow(high, leak_to, rho_h * q_s);
+        let p_case = self.case.map_or(low_p, |c| ctx.fluid[c].p);
+        let l_v = q_s * (ctx.fluid[high].p - p_case).max(0.0);
+        let f = match self.case_heat {
+            CaseHeat::Fraction(f) => f,
+            CaseHeat::ShareOfTotal(s) => {
+                if l_m > 0.0 {
+                    ((s * (l_v + l_m) - l_v) / l_m).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            }
+        };
+        let to_case = if self.case.is_some() { f * l_m } else { 0.0 };
+        ctx.shaft_work(self.outlet, p_ideal + l_m - to_case);
+        if let Some(c) = self.case {
+            ctx.shaft_work(c, to_case);
+        }
+        ctx.output(&[
+            q_geo,
+            q_s,
+            p_ideal + l_m,
+            l_m,
+            l_v,
+            (m_ideal + m_loss * w.signum()),
+        ]);
+        Ok(())
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![
+            "geometric_flow_m3_per_s".into(),
+            "leakage_flow_m3_per_s".into(),
+            "shaft_power_w".into(),
+            "mechanical_loss_w".into(),
+            "leakage_loss_w".into(),
+            "torque_n_m".into(),
+        ]
+    }
+}

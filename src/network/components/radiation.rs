@@ -1,0 +1,58 @@
+//! Radiation conductor: `Q = σ GR (T_a⁴ − T_b⁴)` from `a` to `b` (W), `GR = ε_eff A F` (m²)
+//! (SINDA radiation conductor, PHYSICS.md 6.3, 6.5; σ = 5.670374e-8 W/(m² K⁴)). For a small
+//! grey body in large surroundings `ε_eff = ε`; this is PHYSICS.md 2.2's `h_rad` form.
+
+use super::conductor::port_temperature;
+use crate::network::bdf::EvalError;
+use crate::network::port::Port;
+use crate::network::system::{Component, Ctx};
+
+/// Stefan–Boltzmann constant (W/(m² K⁴)).
+pub const STEFAN_BOLTZMANN: f64 = 5.670374e-8;
+
+/// A radiation conductor.
+#[derive(Debug, Clone)]
+pub struct Radiation {
+    /// Name.
+    pub name: String,
+    /// First port.
+    pub a: Port,
+    /// Second port.
+    pub b: Port,
+    /// GR = ε_eff A F (m²).
+    pub gr_m2: f64,
+}
+
+/// Linearised radiation coefficient `h_rad = ε σ (T_s + T_sur)(T_s² + T_sur²)` (W/(m² K)).
+pub fn radiation_coefficient(emissivity: f64, t_s: f64, t_sur: f64) -> f64 {
+    emissivity * STEFAN_BOLTZMANN * (t_s + t_sur) * (t_s * t_s + t_sur * t_sur)
+}
+
+impl Component for Radiation {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn ports(&self) -> Vec<Port> {
+        vec![self.a, self.b]
+    }
+    fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
+        let (ta, tb) = (port_temperature(ctx, self.a), port_temperature(ctx, self.b));
+        let q = STEFAN_BOLTZMANN * self.gr_m2 * (ta.powi(4) - tb.powi(4));
+        ctx.heat(self.a, self.b, q);
+        ctx.output(&[q]);
+        Ok(())
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec!["heat_w".into()]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn v9_radiation_coefficient() {
+        // PHYSICS.md V9: h_rad(ε = 0.2, 330 K, 300 K) = 1.4210751 W/(m² K), 1e-6 relative
+        let h = super::radiation_coefficient(0.2, 330.0, 300.0);
+        assert!((h / 1.4210751 - 1.0).abs() < 1e-6, "{h}");
+    }
+}

@@ -1,0 +1,54 @@
+//! Relief valve with a linear override characteristic (PHYSICS.md 5.1):
+//! `Q = k_rv · max(0, p_a − p_b − p_crack)` from `a` to `b`, the max smoothed over a width w
+//! (`((x² + w²)^½ + x)/2`, a numerical setting, default 1e3 Pa), plus the closed-seat leakage.
+//! k_rv (m³/(s Pa)) is chosen so that the valve passes the design flow at the design override.
+
+use crate::network::bdf::EvalError;
+use crate::network::port::Port;
+use crate::network::system::{Component, Ctx};
+
+/// A relief valve.
+#[derive(Debug, Clone)]
+pub struct ReliefValve {
+    /// Name.
+    pub name: String,
+    /// Inlet (the protected side).
+    pub a: usize,
+    /// Outlet.
+    pub b: usize,
+    /// Cracking pressure difference (Pa).
+    pub crack_pa: f64,
+    /// Flow gain k_rv (m³/(s Pa)).
+    pub gain_m3_per_s_pa: f64,
+    /// Smoothing width (Pa).
+    pub smoothing_pa: f64,
+    /// Closed leakage (m³/(s Pa)).
+    pub leakage_m3_per_s_pa: f64,
+}
+
+impl Component for ReliefValve {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn ports(&self) -> Vec<Port> {
+        vec![Port::Fluid(self.a), Port::Fluid(self.b)]
+    }
+    fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
+        let dp = ctx.fluid[self.a].p - ctx.fluid[self.b].p;
+        let rho = if dp >= 0.0 {
+            ctx.fluid[self.a].rho
+        } else {
+            ctx.fluid[self.b].rho
+        };
+        let x = dp - self.crack_pa;
+        let over = 0.5 * ((x * x + self.smoothing_pa * self.smoothing_pa).sqrt() + x);
+        let q = self.gain_m3_per_s_pa * over + self.leakage_m3_per_s_pa * dp;
+        let mdot = rho * q;
+        ctx.flow(self.a, self.b, mdot);
+        ctx.output(&[mdot, q]);
+        Ok(())
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec!["mass_flow_kg_per_s".into(), "volume_flow_m3_per_s".into()]
+    }
+}

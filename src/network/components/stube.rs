@@ -1,0 +1,171 @@
+//! Quasi-steady tube (FLUINT STUBE, PHYSICS.md 6.3): no inertia, the flow follows the pressure
+//! difference instantly from
+//!
+//! ```text
+//! p_a − p_b + HC = (f_D(Re) L/D_h + K) ṁ|ṁ| / (2 ρ A²)
+//! ```
+//!
+//! with the Churchill (1977) Darcy friction factor, which covers laminar (64/Re), transition
+//! and rough turbulent flow in one smooth expression (so Newton sees no switch), and K the sum
+//! of fitting losses. ρ and μ are those of the upstream lump. ṁ > 0 flows from `a` to `b`.
+//! Validity: incompressible single-phase liquid, L ≫ D_h.
+
+use crate::network::bdf::EvalError;
+use crate::network::port::Port;
+use crate::network::signal::Source;
+use crate::network::system::{Component, Ctx, FluidState};
+
+/// Churchill (1977) Darcy friction factor for Re > 0 and relative roughness `eps_d`.
+pub fn churchill_friction(re: f64, eps_d: f64) -> f64 {
+    let re = re.max(1e-12);
+    let a = (2.457 * (1.0 / ((7.0 / re).powf(0.9) + 0.27 * eps_d)).ln()).powi(16);
+    let b = (37530.0 / re).powi(16);
+    8.0 * ((8.0 / re).powi(12) + (a + b).powf(-1.5)).powf(1.0 / 12.0)
+}
+
+/// Tube geometry and losses.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TubeGeometry {
+    /// Length (m).
+    pub length_m: f64,
+    /// Hydraulic diameter (m).
+    pub diameter_m: f64,
+    /// Flow area (m²).
+    pub area_m2: f64,
+    /// Absolute roughness (m).
+    pub roughness_m: f64,
+    /// Sum of K-factors (fittings, bends, entry and exit).
+    pub k_factor: f64,
+}
+
+impl TubeGeometry {
+    /// Pressure loss (Pa) at mass flow `mdot` with density `rho` and viscosity `mu`.
+    pub fn loss(&self, mdot: f64, rho: f64, mu: f64) -> f64 {
+        let re = mdot.abs() * self.diameter_m / (self.area_m2 * mu);
+        let f = churchill_friction(re, self.roughness_m / self.diameter_m);
+        // f ṁ|ṁ| L/(2ρA²D) written so that the laminar limit is exact and finite at ṁ = 0
+        let laminar_like = f * re; // → 64 as Re → 0
+        let friction = laminar_like * mu * self.length_m
+            / (2.0 * rho * self.area_m2 * self.diameter_m * self.diameter_m)
+            * mdot;
+        friction + self.k_factor * mdot * mdot.abs() / (2.0 * rho * self.area_m2 * self.area_m2)
+    }
+
+    /// The mass flow with loss `dp` (safeguarded Newton on the monotone loss curve).
+    pub fn flow(&self, dp: f64, rho: f64, mu: f64) -> f64 {
+        if dp == 0.0 {
+            return 0.0;
+        }
+        let s = dp.signum();
+        let target = dp.abs();
+        // bracket: laminar friction alone and K alone each bound the flow from above
+        let lam = 32.0 * mu * self.length_m / (rho * self.area_m2 * self.diameter_m * self.diameter_m);
+        let mut hi = target / lam;
+        if self.k_factor > 0.0 {
+            hi = hi.min((2.0 * rho * self.area_m2 * self.area_m2 * target / self.k_factor).sqrt());
+        }
+        let mut lo = 0.0;
+        let mut m = hi;
+        for _ in 0..100 {
+            let r = self.loss(m, rho, mu) - target;
+            if r > 0.0 {
+                hi = m;
+            } else {
+                lo = m;
+            }
+            let h = 1e-7 * m.max(1e-12);
+            let d = (self.loss(m + h, rho, mu) - self.loss(m, rho, mu)) / h;
+            let mut next = m - r / d;
+            if !(next > lo && next < hi) {
+                next = 0.5 * (lo + hi);
+            }
+            if (next - m).abs() <= 1e-13 * m.abs() {
+                m = next;
+                break;
+            }
+            m = next;
+        }
+        s * m
+    }
+}
+
+/// Upstream density and viscosity of a path from `a` to `b` at pressure difference `dp`.
+pub fn upstream_properties(ctx: &Ctx, a: usize, b: usize, dp: f64) -> Result<(FluidState, f64), EvalError> {
+    let up = if dp >= 0.0 { ctx.fluid[a] } else { ctx.fluid[b] };
+    let mu = ctx.props.viscosity(up.p, up.t).ok_or_else(|| EvalError {
+        message: format!("fluid '{}' has no viscosity model", ctx.props.name()),
+    })?;
+    Ok((up, mu))
+}
+
+/// A quasi-steady tube.
+#[derive(Debug, Clone)]
+pub struct Stube {
+    /// Name.
+    pub name: String,
+    /// Upstream port (positive flow leaves it).
+    pub a: usize,
+    /// Downstream port.
+    pub b: usize,
+    /// Geometry.
+    pub geometry: TubeGeometry,
+    /// Head HC (Pa), e.g. a hydrostatic head.
+    pub head_pa: Source,
+}
+
+impl Component for Stube {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn ports(&self) -> Vec<Port> {
+        vec![Port::Fluid(self.a), Port::Fluid(self.b)]
+    }
+    fn signals(&self) -> Vec<usize> {
+        super::signal_list(&[self.head_pa])
+    }
+    fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
+        let dp = ctx.fluid[self.a].p - ctx.fluid[self.b].p + super::value(self.head_pa, ctx.signals);
+        let (up, mu) = upstream_properties(ctx, self.a, self.b, dp)?;
+        let mdot = self.geometry.flow(dp, up.rho, mu);
+        ctx.flow(self.a, self.b, mdot);
+        ctx.output(&[mdot, mdot / up.rho, dp]);
+        Ok(())
+    }
+    fn outputs(&self) -> Vec<String> {
+        vec![
+            "mass_flow_kg_per_s".into(),
+            "volume_flow_m3_per_s".into(),
+            "pressure_drop_pa".into(),
+        ]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn laminar_limit_is_hagen_poiseuille_and_flow_inverts_loss() {
+        let g = TubeGeometry {
+            length_m: 2.0,
+            diameter_m: 0.01,
+            area_m2: std::f64::consts::PI * 0.01 * 0.01 / 4.0,
+            roughness_m: 0.0,
+            k_factor: 0.0,
+        };
+        let (rho, mu) = (860.0, 0.03);
+        // Hagen–Poiseuille: Δp = 128 μ L Q / (π D⁴)
+        let q = 1e-6;
+        let dp_hp = 128.0 * mu * 2.0 * q / (std::f64::consts::PI * 1e-8);
+        let dp = g.loss(q * rho, rho, mu);
+        assert!((dp / dp_hp - 1.0).abs() < 1e-6, "{dp} {dp_hp}");
+        for &dp in &[10.0, 1e4, 1e6, -3e5] {
+            let m = g.flow(dp, rho, 0.002);
+            assert!((g.loss(m, rho, 0.002) / dp - 1.0).abs() < 1e-9);
+        }
+        // turbulent smooth tube at Re 1e5: Churchill within 2 % of Petukhov
+        let f = churchill_friction(1e5, 0.0);
+        let fp = crate::correlations::petukhov_friction_factor(1e5);
+        assert!((f / fp - 1.0).abs() < 0.02, "{f} {fp}");
+    }
+}

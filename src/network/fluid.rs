@@ -1,0 +1,384 @@
+//! Working fluids of a circuit, behind the [`Fluid`] trait: one equation of state for every
+//! balance of the simulator.
+//!
+//! The built-in [`LinearLiquid`] is the thermodynamically consistent linear specific-volume EOS
+//! of PHYSICS.md 1.5:
+//!
+//! ```text
+//! v(p,T) = v0 [1 + β0 (T − T0) − (p − p0)/K0]
+//! h(p,T) = h0 + ∫_{T0}^{T} c_p0 dT' + v0 [(1 − β0 T0)(p − p0) − (p − p0)²/(2 K0)]
+//! c_p = c_p0(T),  β = v0 β0 / v,  K_T = K0 v / v0,  c_v = c_p − β² T K_T v
+//! ```
+//!
+//! with the data of `src/fit/fluids.toml` (HLP32, MIL-PRF-83282, MIL-PRF-5606: PHYSICS.md 3,
+//! 6.2). `h0` is the enthalpy datum at `(T0, p0)`; no result may depend on it (V5.5).
+//!
+//! ```
+//! use lumpkit::network::fluid::{Fluid, LinearLiquid};
+//! let f = LinearLiquid::builtin("hlp32").unwrap();
+//! // PHYSICS.md V5.1: c_p − c_v = β0² T K0 / ρ0 = 242.76307 J/(kg K) at 40 °C
+//! let t = 313.15;
+//! let p0 = 101325.0;
+//! let d = f.specific_heat(p0, t) - f.specific_heat_cv(p0, t);
+//! assert!((d / 242.76307 - 1.0).abs() < 1e-6);
+//! ```
+
+use crate::fit::fluids::Fluid as FluidData;
+use crate::io::FileError;
+
+/// Properties of a liquid as functions of absolute pressure (Pa) and temperature (K).
+pub trait Fluid: Send + Sync + std::fmt::Debug {
+    /// Name.
+    fn name(&self) -> &str;
+    /// Specific volume (m³/kg).
+    fn specific_volume(&self, p: f64, t: f64) -> f64;
+    /// Specific enthalpy (J/kg).
+    fn enthalpy(&self, p: f64, t: f64) -> f64;
+    /// `c_p = (∂h/∂T)_p` (J/(kg K)).
+    fn specific_heat(&self, p: f64, t: f64) -> f64;
+    /// `(∂h/∂p)_T = v (1 − β T)` (m³/kg).
+    fn enthalpy_pressure_derivative(&self, p: f64, t: f64) -> f64;
+    /// `(∂v/∂T)_p` (m³/(kg K)).
+    fn volume_temperature_derivative(&self, p: f64, t: f64) -> f64;
+    /// `(∂v/∂p)_T` (m³/(kg Pa)).
+    fn volume_pressure_derivative(&self, p: f64, t: f64) -> f64;
+    /// Dynamic viscosity (Pa s).
+    fn viscosity(&self, p: f64, t: f64) -> Option<f64>;
+    /// Thermal conductivity (W/(m K)).
+    fn conductivity(&self, t: f64) -> Option<f64>;
+    /// Vapour (air-release) pressure (Pa): states below it are an error.
+    fn vapour_pressure(&self, t: f64) -> f64;
+    /// Enthalpy datum `h0` (J/kg) at the reference state.
+    fn enthalpy_datum(&self) -> f64;
+
+    /// Density (kg/m³).
+    fn density(&self, p: f64, t: f64) -> f64 {
+        1.0 / self.specific_volume(p, t)
+    }
+    /// Specific internal energy `u = h − p v` (J/kg).
+    fn internal_energy(&self, p: f64, t: f64) -> f64 {
+        self.enthalpy(p, t) - p * self.specific_volume(p, t)
+    }
+    /// Cubic expansion `β = (1/v)(∂v/∂T)_p` (1/K).
+    fn expansion(&self, p: f64, t: f64) -> f64 {
+        self.volume_temperature_derivative(p, t) / self.specific_volume(p, t)
+    }
+    /// Isothermal bulk modulus `K_T = −v/(∂v/∂p)_T` (Pa).
+    fn bulk_modulus(&self, p: f64, t: f64) -> f64 {
+        -self.specific_volume(p, t) / self.volume_pressure_derivative(p, t)
+    }
+    /// `c_v = c_p − β² T K_T v` (J/(kg K)).
+    fn specific_heat_cv(&self, p: f64, t: f64) -> f64 {
+        let b = self.expansion(p, t);
+        self.specific_heat(p, t) - b * b * t * self.bulk_modulus(p, t) * self.specific_volume(p, t)
+    }
+    /// Isentropic bulk modulus `K_s = (c_p/c_v) K_T` (Pa).
+    fn isentropic_bulk_modulus(&self, p: f64, t: f64) -> f64 {
+        self.specific_heat(p, t) / self.specific_heat_cv(p, t) * self.bulk_modulus(p, t)
+    }
+
+    /// The state `(p, T)` with specific volume `v` and internal energy `u`, by Newton from
+    /// `guess`. `None` if it does not converge.
+    fn state_from_volume_energy(&self, v: f64, u: f64, guess: (f64, f64)) -> Option<(f64, f64)> {
+        let (mut p, mut t) = guess;
+        for _ in 0..50 {
+            let rv = self.specific_volume(p, t) - v;
+            let ru = self.internal_energy(p, t) - u;
+            let vv = self.specific_volume(p, t);
+            let (vt, vp) = (
+                self.volume_temperature_derivative(p, t),
+                self.volume_pressure_derivative(p, t),
+            );
+            let (ht, hp) = (self.specific_heat(p, t), self.enthalpy_pressure_derivative(p, t));
+            // u = h − p v: u_T = h_T − p v_T, u_p = h_p − v − p v_p
+            let (ut, up) = (ht - p * vt, hp - vv - p * vp);
+            let det = vt * up - vp * ut;
+            if det == 0.0 || !det.is_finite() {
+                return None;
+            }
+            let dt = (rv * up - vp * ru) / det;
+            let dp = (vt * ru - ut * rv) / det;
+            t -= dt;
+            p -= dp;
+            if !(t > 0.0) || !p.is_finite() {
+                return None;
+            }
+            if dt.abs() < 1e-12 * t && dp.abs() < 1e-12 * p.abs().max(1e3) {
+                return Some((p, t));
+            }
+        }
+        None
+    }
+
+    /// The temperature with enthalpy `h` at pressure `p`, by Newton from `guess`.
+    fn temperature_from_enthalpy(&self, p: f64, h: f64, guess: f64) -> Option<f64> {
+        let mut t = guess;
+        for _ in 0..50 {
+            let r = self.enthalpy(p, t) - h;
+            let dt = r / self.specific_heat(p, t);
+            t -= dt;
+            if !(t > 0.0) {
+                return None;
+            }
+            if dt.abs() < 1e-12 * t {
+                return Some(t);
+            }
+        }
+        None
+    }
+
+    /// The temperature with internal energy `u` at pressure `p` (an open tank).
+    fn temperature_from_internal_energy(&self, p: f64, u: f64, guess: f64) -> Option<f64> {
+        let mut t = guess;
+        for _ in 0..50 {
+            let r = self.internal_energy(p, t) - u;
+            let ut = self.specific_heat(p, t) - p * self.volume_temperature_derivative(p, t);
+            let dt = r / ut;
+            t -= dt;
+            if !(t > 0.0) {
+                return None;
+            }
+            if dt.abs() < 1e-12 * t {
+                return Some(t);
+            }
+        }
+        None
+    }
+}
+
+/// The linear-EOS liquid of PHYSICS.md 1.5 with `c_p0(T) = c0 + α (T − T_c)`.
+#[derive(Debug, Clone)]
+pub struct LinearLiquid {
+    name: String,
+    v0: f64,
+    t0: f64,
+    p0: f64,
+    beta0: f64,
+    k0: f64,
+    c0: f64,
+    t_c: f64,
+    alpha: f64,
+    h0: f64,
+    p_vapour: f64,
+    data: FluidData,
+    /// Roelands pressure exponent z with p_r (Pa), for HLP32's μ(p) (PHYSICS.md 3).
+    pressure_viscosity: Option<(f64, f64)>,
+}
+
+impl LinearLiquid {
+    /// A fluid of the built-in table (`hlp32`, `mil-prf-83282`, `mil-prf-5606`).
+    pub fn builtin(name: &str) -> Result<Self, FileError> {
+        let data = FluidData::builtin(name)?;
+        let file = std::path::Path::new("src/fit/fluids.toml");
+        let (rho0, t0, beta0, k0) = data.eos_parameters();
+        let Some(k0) = k0 else {
+            return Err(FileError::field(
+                file,
+                format!("{name}.bulk_modulus_pa"),
+                "missing",
+            ));
+        };
+        let Some(p_vapour) = data.vapour_pressure() else {
+            return Err(FileError::field(
+                file,
+                format!("{name}.vapour_pressure_pa"),
+                "missing",
+            ));
+        };
+        let (c0, t_c, alpha) = data.specific_heat_parameters();
+        // HLP32: z = 0.645 with p_r = 1.96e8 Pa (PHYSICS.md 3, α_p = 2e-8 1/Pa [A]).
+        let pressure_viscosity = (name == "hlp32").then_some((0.645, 1.96e8));
+        Ok(Self {
+            name: name.to_string(),
+            v0: 1.0 / rho0,
+            t0,
+            p0: crate::units::STANDARD_ATMOSPHERE_PA,
+            beta0,
+            k0,
+            c0,
+            t_c,
+            alpha,
+            h0: 0.0,
+            p_vapour,
+            data,
+            pressure_viscosity,
+        })
+    }
+
+    /// The same fluid with another enthalpy datum `h0` (J/kg) (for the datum test, V5.5).
+    pub fn with_enthalpy_datum(mut self, h0: f64) -> Self {
+        self.h0 = h0;
+        self
+    }
+
+    /// Scale density, specific heat and bulk modulus (sensitivity studies, ±10 % in PHYSICS.md 6.6).
+    pub fn scaled(mut self, density: f64, specific_heat: f64, bulk_modulus: f64) -> Self {
+        self.v0 /= density;
+        self.c0 *= specific_heat;
+        self.alpha *= specific_heat;
+        self.k0 *= bulk_modulus;
+        self
+    }
+
+    fn cp_integral(&self, t: f64) -> f64 {
+        let a = |x: f64| self.c0 * x + 0.5 * self.alpha * (x - self.t_c) * (x - self.t_c);
+        a(t) - a(self.t0)
+    }
+}
+
+impl Fluid for LinearLiquid {
+    fn name(&self) -> &str {
+        &self.name
+    }
+    fn specific_volume(&self, p: f64, t: f64) -> f64 {
+        self.v0 * (1.0 + self.beta0 * (t - self.t0) - (p - self.p0) / self.k0)
+    }
+    fn enthalpy(&self, p: f64, t: f64) -> f64 {
+        let dp = p - self.p0;
+        self.h0
+            + self.cp_integral(t)
+            + self.v0 * ((1.0 - self.beta0 * self.t0) * dp - dp * dp / (2.0 * self.k0))
+    }
+    fn specific_heat(&self, _p: f64, t: f64) -> f64 {
+        self.c0 + self.alpha * (t - self.t_c)
+    }
+    fn enthalpy_pressure_derivative(&self, p: f64, _t: f64) -> f64 {
+        self.v0 * (1.0 - self.beta0 * self.t0 - (p - self.p0) / self.k0)
+    }
+    fn volume_temperature_derivative(&self, _p: f64, _t: f64) -> f64 {
+        self.v0 * self.beta0
+    }
+    fn volume_pressure_derivative(&self, _p: f64, _t: f64) -> f64 {
+        -self.v0 / self.k0
+    }
+    fn viscosity(&self, p: f64, t: f64) -> Option<f64> {
+        let mu = self.data.viscosity(t)?;
+        Some(match self.pressure_viscosity {
+            // Roelands: ln(μ/μ_r) scales by (1 + p/p_r)^z (p gauge).
+            Some((z, pr)) => {
+                let mu_r = 6.31e-5;
+                let pg = (p - self.p0).max(0.0);
+                mu_r * ((mu / mu_r).ln() * (1.0 + pg / pr).powf(z)).exp()
+            }
+            None => mu,
+        })
+    }
+    fn conductivity(&self, t: f64) -> Option<f64> {
+        self.data.conductivity(t)
+    }
+    fn vapour_pressure(&self, _t: f64) -> f64 {
+        self.p_vapour
+    }
+    fn enthalpy_datum(&self) -> f64 {
+        self.h0
+    }
+
+    fn state_from_volume_energy(&self, v: f64, u: f64, guess: (f64, f64)) -> Option<(f64, f64)> {
+        // v fixes p as a linear function of T: p = a + b T; then u(T) is a scalar equation.
+        let b = self.k0 * self.beta0;
+        let a = self.p0 + self.k0 * (1.0 - self.beta0 * self.t0 - v / self.v0);
+        let mut t = guess.1;
+        for _ in 0..60 {
+            let p = a + b * t;
+            let r = self.enthalpy(p, t) - p * v - u;
+            let drdt = self.specific_heat(p, t) + self.enthalpy_pressure_derivative(p, t) * b - b * v;
+            let dt = r / drdt;
+            t -= dt;
+            if !t.is_finite() || !(t > 0.0) {
+                return None;
+            }
+            if dt.abs() <= 1e-13 * t {
+                return Some((a + b * t, t));
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hlp32_reference_values() {
+        let f = LinearLiquid::builtin("hlp32").unwrap();
+        let p0 = 101325.0;
+        // PHYSICS.md 3: ρ(40 °C) = 858, ρ(100 °C) = 826 kg/m³; K_T(40 °C) = 1.626e9 Pa (1.5)
+        assert!((f.density(p0, 313.15) - 858.06).abs() < 0.05);
+        assert!((f.density(p0, 373.15) - 826.34).abs() < 0.01);
+        assert!((f.bulk_modulus(p0, 313.15) / 1.626e9 - 1.0).abs() < 1e-3);
+        // PHYSICS.md 1.5: throttling 0.47 K per 10 bar, isentropic 0.12 K per 10 bar at 40 °C
+        let t = 313.15;
+        let dtdp_h = f.enthalpy_pressure_derivative(p0, t) / f.specific_heat(p0, t);
+        assert!((dtdp_h * 1e6 - 0.4718).abs() < 1e-3, "{}", dtdp_h * 1e6);
+        // V11 pressure factor at 300 bar: 1.79
+        let r = f.viscosity(p0 + 3e7, t).unwrap() / f.viscosity(p0, t).unwrap();
+        assert!((r - 1.79).abs() < 0.02, "{r}");
+    }
+
+    #[test]
+    fn inversion_round_trips() {
+        for name in ["hlp32", "mil-prf-83282", "mil-prf-5606"] {
+            let f = LinearLiquid::builtin(name).unwrap();
+            for &(p, t) in &[(1e5, 250.0), (2.5e7, 330.0), (3e5, 400.0)] {
+                let v = f.specific_volume(p, t);
+                let u = f.internal_energy(p, t);
+                let (p1, t1) = f.state_from_volume_energy(v, u, (1e5, 300.0)).unwrap();
+                assert!(
+                    (p1 - p).abs() < 1e-3 && (t1 - t).abs() < 1e-9,
+                    "{name}: {p1} {t1}"
+                );
+                // the generic 2-D Newton of the trait agrees
+                let g = <dyn Fluid>::generic_state(&f, v, u, (p * 1.01, t + 1.0)).unwrap();
+                assert!((g.0 - p).abs() < 1e-2 && (g.1 - t).abs() < 1e-8);
+            }
+        }
+    }
+
+    impl dyn Fluid {
+        fn generic_state(f: &LinearLiquid, v: f64, u: f64, guess: (f64, f64)) -> Option<(f64, f64)> {
+            struct Generic<'a>(&'a LinearLiquid);
+            impl std::fmt::Debug for Generic<'_> {
+                fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                    write!(f, "generic")
+                }
+            }
+            impl Fluid for Generic<'_> {
+                fn name(&self) -> &str {
+                    "generic"
+                }
+                fn specific_volume(&self, p: f64, t: f64) -> f64 {
+                    self.0.specific_volume(p, t)
+                }
+                fn enthalpy(&self, p: f64, t: f64) -> f64 {
+                    self.0.enthalpy(p, t)
+                }
+                fn specific_heat(&self, p: f64, t: f64) -> f64 {
+                    self.0.specific_heat(p, t)
+                }
+                fn enthalpy_pressure_derivative(&self, p: f64, t: f64) -> f64 {
+                    self.0.enthalpy_pressure_derivative(p, t)
+                }
+                fn volume_temperature_derivative(&self, p: f64, t: f64) -> f64 {
+                    self.0.volume_temperature_derivative(p, t)
+                }
+                fn volume_pressure_derivative(&self, p: f64, t: f64) -> f64 {
+                    self.0.volume_pressure_derivative(p, t)
+                }
+                fn viscosity(&self, p: f64, t: f64) -> Option<f64> {
+                    self.0.viscosity(p, t)
+                }
+                fn conductivity(&self, t: f64) -> Option<f64> {
+                    self.0.conductivity(t)
+                }
+                fn vapour_pressure(&self, t: f64) -> f64 {
+                    self.0.vapour_pressure(t)
+                }
+                fn enthalpy_datum(&self) -> f64 {
+                    0.0
+                }
+            }
+            Generic(f).state_from_volume_energy(v, u, guess)
+        }
+    }
+}

@@ -1,0 +1,184 @@
+//! Results of a simulation on disk: the CSV of every output, the ledger (JSON), plots (PNG and
+//! SVG) and a Markdown summary; and the JSON summary `lumpkit simulate --json` prints. Every
+//! file is written atomically (write, then rename).
+
+use super::run::RunResult;
+use crate::io::write_atomic;
+use crate::plot::{LineChart, Series};
+use serde_json::{json, Value};
+use std::path::{Path, PathBuf};
+
+/// Min, max and final value of every output column (SI).
+pub fn variable_summary(r: &RunResult) -> serde_json::Map<String, Value> {
+    let mut m = serde_json::Map::new();
+    for (k, name) in r.columns.iter().enumerate().skip(1) {
+        let vals = r.rows.iter().map(|row| row[k]);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for v in vals {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+        let fin = r.rows.last().map_or(f64::NAN, |row| row[k]);
+        m.insert(name.clone(), json!({"min": lo, "max": hi, "final": fin}));
+    }
+    m
+}
+
+/// The JSON summary of a run.
+pub fn summary_json(name: &str, r: &RunResult) -> Value {
+    json!({
+        "circuit": name,
+        "energy_residual_relative": r.ledger.energy_residual_relative,
+        "mass_residual_relative": r.ledger.mass_residual_relative,
+        "simulated_time_s": r.simulated_time_s,
+        "wall_time_s": r.wall_time_s,
+        "steps": r.stats.steps,
+        "rejected_steps": r.stats.rejected_steps,
+        "jacobian_evaluations": r.stats.jacobian_evaluations,
+        "rhs_evaluations": r.stats.rhs_evaluations,
+        "restarts": r.stats.restarts,
+        "real_time_factor": if r.wall_time_s > 0.0 { r.simulated_time_s / r.wall_time_s } else { f64::INFINITY },
+        "error": r.error.as_ref().map(|e| e.to_string()),
+        "warnings": r.warnings,
+        "variables": variable_summary(r),
+    })
+}
+
+/// Write `results.csv`.
+pub fn write_csv(path: &Path, r: &RunResult) -> std::io::Result<()> {
+    write_atomic(path, |w| {
+        w.write_all(r.columns.join(",").as_bytes())?;
+        w.write_all(b"\n")?;
+        for row in &r.rows {
+            let line: Vec<String> = row.iter().map(|v| format!("{v:.10e}")).collect();
+            w.write_all(line.join(",").as_bytes())?;
+            w.write_all(b"\n")?;
+        }
+        Ok(())
+    })
+}
+
+/// Write everything a run produces into `out` (and plots into `plot_dir`). Returns the files.
+pub fn write_all(
+    out: &Path,
+    plot_dir: &Path,
+    name: &str,
+    circuit_file: &Path,
+    plots: &[super::circuit::PlotRequest],
+    r: &RunResult,
+) -> Result<Vec<PathBuf>, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut files = Vec::new();
+    let csv = out.join("results.csv");
+    write_csv(&csv, r).map_err(|e| format!("{}: {e}", csv.display()))?;
+    files.push(csv);
+    let ledger = out.join("ledger.json");
+    let text = serde_json::to_string_pretty(&json!({
+        "circuit": name,
+        "ledger": r.ledger,
+        "stats": r.stats,
+    }))
+    .map_err(|e| e.to_string())?;
+    crate::io::write_string_atomic(&ledger, &text).map_err(|e| format!("{}: {e}", ledger.display()))?;
+    files.push(ledger);
+    let summary = out.join("summary.json");
+    let text = serde_json::to_string_pretty(&summary_json(name, r)).map_err(|e| e.to_string())?;
+    crate::io::write_string_atomic(&summary, &text).map_err(|e| format!("{}: {e}", summary.display()))?;
+    files.push(summary);
+    for p in plots {
+        let mut series = Vec::new();
+        let t: Vec<f64> = r.rows.iter().map(|row| row[0]).collect();
+        for v in &p.variables {
+            if let Some(col) = r.series(v) {
+                series.push(Series {
+                    label: v.clone(),
+                    points: t.iter().copied().zip(col).collect(),
+                    markers: false,
+                    color: None,
+                });
+            }
+        }
+        let unit = p
+            .variables
+            .first()
+            .and_then(|v| v.rsplit('.').next())
+            .unwrap_or("");
+        let chart = LineChart {
+            title: p.title.clone(),
+            x_label: "time (s)".into(),
+            y_label: unit.to_string(),
+            series,
+            log_x: false,
+        };
+        let written = chart.write(&plot_dir.join(&p.name)).map_err(|e| e.to_string())?;
+        files.extend(written);
+    }
+    let md = out.join("summary.md");
+    crate::io::write_string_atomic(&md, &markdown(name, circuit_file, r))
+        .map_err(|e| format!("{}: {e}", md.display()))?;
+    files.push(md);
+    Ok(files)
+}
+
+/// The Markdown summary: run figures, ledger, extreme temperatures and pressures of every lump.
+pub fn markdown(name: &str, circuit_file: &Path, r: &RunResult) -> String {
+    let l = &r.ledger;
+    let mut s = format!(
+        "# {name}\n\nCircuit file: `{}`. lumpkit {}.\n\n",
+        circuit_file.display(),
+        crate::VERSION
+    );
+    if let Some(e) = &r.error {
+        s += &format!("**The run stopped early: {e}.** The results up to that time are kept.\n\n");
+    }
+    s += &format!(
+        "| run | value |\n|---|---|\n| simulated time | {:.6} s |\n| wall time | {:.3} s |\n| real-time factor | {:.3e} |\n| steps (rejected) | {} ({}) |\n| Jacobians / factorizations | {} / {} |\n| restarts (breakpoints, events) | {} |\n\n",
+        r.simulated_time_s,
+        r.wall_time_s,
+        r.simulated_time_s / r.wall_time_s.max(1e-12),
+        r.stats.steps,
+        r.stats.rejected_steps,
+        r.stats.jacobian_evaluations,
+        r.stats.factorizations,
+        r.stats.restarts
+    );
+    s += &format!(
+        "## Energy ledger (PHYSICS.md 1.6)\n\nStored energy change {:.6e} J; external inputs {:.6e} J; residual {:.3e} J = **{:.3e} of the throughput** ({:.6e} J). Mass residual {:.3e} of the stored mass.\n\n",
+        l.stored_energy_end_j - l.stored_energy_start_j,
+        l.external_energy_in_j,
+        l.energy_residual_j,
+        l.energy_residual_relative,
+        l.throughput_j,
+        l.mass_residual_relative
+    );
+    s += "| element | heat in (J) | shaft work in (J) | boundary work in (J) | advected in (J) | throughput (J) |\n|---|---|---|---|---|---|\n";
+    for e in &l.elements {
+        if e.throughput_j == 0.0 && e.heat_in_j == 0.0 && e.advected_energy_in_j == 0.0 {
+            continue;
+        }
+        s += &format!(
+            "| {} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {:.4e} |\n",
+            e.name,
+            e.heat_in_j,
+            e.shaft_work_in_j,
+            e.boundary_work_in_j,
+            e.advected_energy_in_j,
+            e.throughput_j
+        );
+    }
+    for w in &r.warnings {
+        s += &format!("\n**Warning:** {w}\n");
+    }
+    s += "\n## Extremes\n\n| variable | min | max | final |\n|---|---|---|---|\n";
+    for (name, v) in variable_summary(r) {
+        if name.ends_with(".temperature_k") || name.ends_with(".pressure_pa") {
+            s += &format!(
+                "| {name} | {:.6} | {:.6} | {:.6} |\n",
+                v["min"].as_f64().unwrap_or(f64::NAN),
+                v["max"].as_f64().unwrap_or(f64::NAN),
+                v["final"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+    }
+    s
+}

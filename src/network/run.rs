@@ -1,0 +1,648 @@
+//! Running a network: consistent start (or a steady state, like SINDA's STEADY), the BDF
+//! transient with breakpoints at every scheduled discontinuity and located state events, output
+//! on a fixed interval from the dense output (so the interval never changes the solution), and
+//! the energy and mass ledger (PHYSICS.md 1.6).
+
+use super::bdf::{Bdf, BdfSettings, BdfStats, OdeSystem, StepError};
+use super::signal::{SignalContext, BREAKPOINT_TOLERANCE_S};
+use super::system::{account, Snapshot, System};
+use std::time::Instant;
+
+/// How the run starts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Initial {
+    /// From the circuit's initial values (algebraic unknowns made consistent).
+    Given,
+    /// From the steady state of the network at the start time (inputs frozen).
+    Steady,
+}
+
+/// Settings of one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSettings {
+    /// Start (s).
+    pub start_s: f64,
+    /// End (s).
+    pub until_s: f64,
+    /// Output interval (s).
+    pub output_interval_s: f64,
+    /// Integrator settings.
+    pub bdf: BdfSettings,
+    /// Start.
+    pub initial: Initial,
+    /// Residual above which the run warns (PHYSICS.md 1.6: 1e-6).
+    pub residual_warning: f64,
+}
+
+impl Default for RunSettings {
+    fn default() -> Self {
+        Self {
+            start_s: 0.0,
+            until_s: 1.0,
+            output_interval_s: 1.0,
+            bdf: BdfSettings::default(),
+            initial: Initial::Given,
+            residual_warning: 1e-6,
+        }
+    }
+}
+
+/// A failure of the run, with where and when.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("at t = {time_s} s: {message}")]
+pub struct SimError {
+    /// Time (s).
+    pub time_s: f64,
+    /// What happened (names the component and state).
+    pub message: String,
+}
+
+/// The ledger at the end of a run.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Ledger {
+    /// Stored energy at start and end (J).
+    pub stored_energy_start_j: f64,
+    /// Stored energy at the end (J).
+    pub stored_energy_end_j: f64,
+    /// ∫ of all external inputs (J).
+    pub external_energy_in_j: f64,
+    /// Throughput ∫Σ(|Q| + |P|) (J).
+    pub throughput_j: f64,
+    /// ΔE − ∫ inputs (J).
+    pub energy_residual_j: f64,
+    /// |residual| / throughput.
+    pub energy_residual_relative: f64,
+    /// Stored mass at start and end (kg).
+    pub mass_start_kg: f64,
+    /// Mass at the end (kg).
+    pub mass_end_kg: f64,
+    /// ∫ external mass in (kg).
+    pub mass_in_kg: f64,
+    /// Mass residual relative to the stored mass.
+    pub mass_residual_relative: f64,
+    /// Per element (component or fluid node): the integrated categories.
+    pub elements: Vec<LedgerEntry>,
+}
+
+/// One element's integrated ledger terms.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LedgerEntry {
+    /// Element name.
+    pub name: String,
+    /// Heat from outside (J).
+    pub heat_in_j: f64,
+    /// Shaft work in (J).
+    pub shaft_work_in_j: f64,
+    /// Boundary work in (J).
+    pub boundary_work_in_j: f64,
+    /// Energy advected in from outside (J).
+    pub advected_energy_in_j: f64,
+    /// Throughput (J).
+    pub throughput_j: f64,
+    /// Mass in from outside (kg).
+    pub mass_in_kg: f64,
+}
+
+/// The results of a run (complete, or up to the failure).
+#[derive(Debug, Clone)]
+pub struct RunResult {
+    /// Column names (with units), `time_s` first.
+    pub columns: Vec<String>,
+    /// Output rows.
+    pub rows: Vec<Vec<f64>>,
+    /// Ledger.
+    pub ledger: Ledger,
+    /// Integrator counters.
+    pub stats: BdfStats,
+    /// Wall time (s).
+    pub wall_time_s: f64,
+    /// Simulated time reached (s).
+    pub simulated_time_s: f64,
+    /// The failure, if the run stopped early.
+    pub error: Option<SimError>,
+    /// Warnings (ledger residual, ...).
+    pub warnings: Vec<String>,
+}
+
+impl RunResult {
+    /// Column index by name.
+    pub fn column(&self, name: &str) -> Option<usize> {
+        self.columns.iter().position(|c| c == name)
+    }
+
+    /// A column's values.
+    pub fn series(&self, name: &str) -> Option<Vec<f64>> {
+        let k = self.column(name)?;
+        Some(self.rows.iter().map(|r| r[k]).collect())
+    }
+}
+
+fn snapshot(sys: &System, t: f64, y: &[f64]) -> Result<Snapshot, SimError> {
+    let mut f = vec![0.0; sys.len()];
+    let mut snap = Snapshot::default();
+    sys.evaluate(t, y, &mut f, None, Some(&mut snap))
+        .map_err(|e| SimError {
+            time_s: t,
+            message: e.message,
+        })?;
+    Ok(snap)
+}
+
+/// Output column names of a system.
+pub fn columns(sys: &System) -> Vec<String> {
+    let mut c = vec!["time_s".to_string()];
+    for n in &sys.fluid_nodes {
+        for q in ["pressure_pa", "temperature_k", "mass_kg", "volume_m3"] {
+            c.push(format!("{}.{q}", n.name));
+        }
+    }
+    for n in &sys.thermal_nodes {
+        c.push(format!("{}.temperature_k", n.name));
+    }
+    for s in &sys.signals {
+        c.push(format!("{}.value", s.name));
+    }
+    for comp in &sys.components {
+        for o in comp.outputs() {
+            c.push(format!("{}.{o}", comp.name()));
+        }
+    }
+    for q in [
+        "ledger.stored_energy_change_j",
+        "ledger.external_energy_in_j",
+        "ledger.energy_residual_j",
+        "ledger.throughput_j",
+    ] {
+        c.push(q.into());
+    }
+    c
+}
+
+struct Recorder {
+    e0: f64,
+    rows: Vec<Vec<f64>>,
+}
+
+impl Recorder {
+    fn record(&mut self, sys: &System, t: f64, y: &[f64], q: &[f64]) -> Result<(), SimError> {
+        let snap = snapshot(sys, t, y)?;
+        let mut row = vec![t];
+        for s in &snap.fluid {
+            row.extend([s.p, s.t, s.mass, s.volume]);
+        }
+        row.extend_from_slice(&snap.thermal);
+        row.extend_from_slice(&snap.signals);
+        row.extend_from_slice(&snap.outputs);
+        let (e, _) = sys.stored(y, &snap);
+        let (ext, thr) = external_and_throughput(sys, q);
+        row.extend([e - self.e0, ext, e - self.e0 - ext, thr]);
+        self.rows.push(row);
+        Ok(())
+    }
+}
+
+fn external_and_throughput(sys: &System, q: &[f64]) -> (f64, f64) {
+    let (mut ext, mut thr) = (0.0, 0.0);
+    for e in 0..sys.n_elements() {
+        let b = e * account::COUNT;
+        ext += q[b + account::HEAT]
+            + q[b + account::SHAFT]
+            + q[b + account::BOUNDARY]
+            + q[b + account::ADVECTED];
+        thr += q[b + account::THROUGHPUT];
+    }
+    (ext, thr)
+}
+
+/// Make the algebraic unknowns consistent at (t, y) by Newton on them alone.
+fn consistent_algebraic(sys: &mut System, t: f64, y: &mut [f64]) -> Result<(), SimError> {
+    let alg: Vec<usize> = (0..sys.len()).filter(|&i| sys.mass()[i] == 0.0).collect();
+    if alg.is_empty() {
+        return Ok(());
+    }
+    let n = sys.len();
+    let mut f = vec![0.0; n];
+    let err = |e: super::bdf::EvalError| SimError {
+        time_s: t,
+        message: e.message,
+    };
+    for _ in 0..50 {
+        sys.evaluate(t, y, &mut f, None, None).map_err(err)?;
+        let r: Vec<f64> = alg.iter().map(|&i| f[i]).collect();
+        let na = alg.len();
+        let mut jac = faer::Mat::<f64>::zeros(na, na);
+        for (cj, &j) in alg.iter().enumerate() {
+            let h = 1e-7 * y[j].abs().max(1.0);
+            let old = y[j];
+            y[j] = old + h;
+            let mut f1 = vec![0.0; n];
+            sys.evaluate(t, y, &mut f1, None, None).map_err(err)?;
+            y[j] = old;
+            for (ri, &i) in alg.iter().enumerate() {
+                jac[(ri, cj)] = (f1[i] - f[i]) / h;
+            }
+        }
+        let lu = jac.partial_piv_lu();
+        let mut b = faer::Mat::<f64>::zeros(na, 1);
+        for i in 0..na {
+            b[(i, 0)] = -r[i];
+        }
+        use faer::linalg::solvers::Solve;
+        lu.solve_in_place(b.as_mut());
+        let mut step = 0.0f64;
+        for (k, &j) in alg.iter().enumerate() {
+            let d = b[(k, 0)];
+            if !d.is_finite() {
+                return Err(SimError {
+                    time_s: t,
+                    message: "initial algebraic equations (junctions, arithmetic nodes) are singular".into(),
+                });
+            }
+            y[j] += d;
+            step = step.max(d.abs() / y[j].abs().max(1.0));
+        }
+        if step < 1e-12 {
+            return Ok(());
+        }
+    }
+    Err(SimError {
+        time_s: t,
+        message: "initial algebraic equations (junctions, arithmetic nodes) did not converge".into(),
+    })
+}
+
+/// Steady state at `t` with inputs frozen: the transient run in frozen time until the
+/// derivatives vanish (pseudo-transient continuation).
+fn steady_state(sys: &mut System, t: f64, y: &mut Vec<f64>, bdf: &BdfSettings) -> Result<(), SimError> {
+    sys.frozen_time = Some(t);
+    let nq = sys.n_quadrature();
+    let mut settings = bdf.clone();
+    settings.max_step_s = f64::INFINITY;
+    let horizon = 1e9;
+    let map = |e: StepError| step_error(e, "steady state");
+    let mut integ = Bdf::new(sys, 0.0, y, &vec![0.0; nq], settings, horizon).map_err(map)?;
+    let mut f = vec![0.0; sys.len()];
+    let mut scale = vec![0.0; sys.len()];
+    let mut result = Err(SimError {
+        time_s: t,
+        message: "no steady state: the derivatives did not vanish within 1e9 s of pseudo-time (a closed loop that heats, or an unbounded input)".into(),
+    });
+    while integ.t() < horizon {
+        integ.step(sys, horizon).map_err(map)?;
+        let yy = integ.y().to_vec();
+        sys.evaluate(t, &yy, &mut f, None, None).map_err(|e| SimError {
+            time_s: t,
+            message: e.message,
+        })?;
+        sys.error_scale(&yy, bdf.rtol, &mut scale);
+        // converged when one second of evolution changes nothing beyond the tolerance
+        let norm = (0..sys.len())
+            .filter(|&i| sys.mass()[i] != 0.0)
+            .map(|i| (f[i] * integ.t().max(1.0) / scale[i]).abs())
+            .fold(0.0, f64::max);
+        if norm < 1.0 && integ.t() > 1.0 {
+            *y = yy;
+            result = Ok(());
+            break;
+        }
+        if integ.stats.steps > 100_000 {
+            break;
+        }
+    }
+    sys.frozen_time = None;
+    result
+}
+
+fn step_error(e: StepError, what: &str) -> SimError {
+    match e {
+        StepError::StepTooSmall { time_s, step_s } => SimError {
+            time_s,
+            message: format!(
+                "{what}: step {step_s:.3e} s is too small (the solution diverges or is discontinuous)"
+            ),
+        },
+        StepError::Eval { time_s, error } => SimError {
+            time_s,
+            message: format!("{what}: {}", error.message),
+        },
+        StepError::Singular { time_s } => SimError {
+            time_s,
+            message: format!(
+                "{what}: singular Newton matrix (a lump with no path to a pressure, or a floating junction)"
+            ),
+        },
+    }
+}
+
+fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<bool, SimError> {
+    let snap = snapshot(sys, t, y)?;
+    let mut values = snap.signals.clone();
+    let mut changed = false;
+    for k in 0..sys.signals.len() {
+        let before = sys.signals[k].clone();
+        {
+            let ctx = SignalContext {
+                signals: &values,
+                fluid: &snap.fluid,
+                thermal: &snap.thermal,
+            };
+            sys.signals[k].at_breakpoint(t, &ctx);
+        }
+        if sys.signals[k] != before {
+            changed = true;
+            let first = sys.signal_first_state[k];
+            let ns = sys.signals[k].states().len();
+            let ctx = SignalContext {
+                signals: &values,
+                fluid: &snap.fluid,
+                thermal: &snap.thermal,
+            };
+            values[k] = sys.signals[k].value(t, &y[first..first + ns], &ctx);
+        }
+    }
+    Ok(changed)
+}
+
+fn event_values(sys: &System, t: f64, y: &[f64]) -> Result<Vec<Option<f64>>, SimError> {
+    let snap = snapshot(sys, t, y)?;
+    let ctx = SignalContext {
+        signals: &snap.signals,
+        fluid: &snap.fluid,
+        thermal: &snap.thermal,
+    };
+    Ok(sys.signals.iter().map(|s| s.event_function(&ctx)).collect())
+}
+
+fn next_breakpoint(sys: &System, t: f64) -> f64 {
+    sys.signals
+        .iter()
+        .map(|s| s.next_breakpoint(t))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// Run the network. On a failure the rows written so far are returned with the error.
+pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f64)) -> RunResult {
+    let start = Instant::now();
+    let t0 = settings.start_s;
+    let t_end = settings.until_s;
+    let columns = columns(sys);
+    let nq = sys.n_quadrature();
+    let mut rec = Recorder {
+        e0: 0.0,
+        rows: Vec::new(),
+    };
+    let mut stats = BdfStats::default();
+    let mut warnings = Vec::new();
+    let mut y = sys.initial_state();
+    let mut q = vec![0.0; nq];
+    let mut e0 = 0.0;
+    let mut m0 = 0.0;
+    let mut t_reached = t0;
+    let outcome = (|| -> Result<(), SimError> {
+        consistent_algebraic(sys, t0, &mut y)?;
+        // discrete signal states at the start
+        let snap = snapshot(sys, t0, &y)?;
+        let mut values = snap.signals.clone();
+        for k in 0..sys.signals.len() {
+            let ctx = SignalContext {
+                signals: &values,
+                fluid: &snap.fluid,
+                thermal: &snap.thermal,
+            };
+            sys.signals[k].initialise(t0, &ctx);
+            let first = sys.signal_first_state[k];
+            let ns = sys.signals[k].states().len();
+            values[k] = sys.signals[k].value(t0, &y[first..first + ns], &ctx);
+        }
+        if settings.initial == Initial::Steady {
+            steady_state(sys, t0, &mut y, &settings.bdf)?;
+        }
+        let snap = snapshot(sys, t0, &y)?;
+        let (e, m) = sys.stored(&y, &snap);
+        e0 = e;
+        m0 = m;
+        rec.e0 = e0;
+        rec.record(sys, t0, &y, &q)?;
+        let map = |e: StepError| step_error(e, "transient");
+        let mut bdf = Bdf::new(sys, t0, &y, &q, settings.bdf.clone(), t_end).map_err(map)?;
+        let dt_out = settings.output_interval_s;
+        let mut k_out = 1usize;
+        let mut events = event_values(sys, t0, &y)?;
+        let mut buf = vec![0.0; sys.len() + nq];
+        while bdf.t() < t_end - BREAKPOINT_TOLERANCE_S {
+            let t_bp = next_breakpoint(sys, bdf.t()).min(t_end);
+            let t_old = bdf.t();
+            let t_new = match bdf.step(sys, t_bp) {
+                Ok(t) => t,
+                Err(e) => {
+                    stats_add(&mut stats, &bdf.stats);
+                    return Err(map(e));
+                }
+            };
+            // state events in (t_old, t_new]
+            let mut yn = bdf.y().to_vec();
+            let new_events = event_values(sys, t_new, &yn)?;
+            let mut first_event: Option<(f64, usize)> = None;
+            for (k, (a, b)) in events.iter().zip(&new_events).enumerate() {
+                if let (Some(a), Some(b)) = (a, b) {
+                    if (*a > 0.0) != (*b > 0.0) {
+                        let te = locate(sys, &bdf, k, t_old, t_new, &mut buf)?;
+                        if first_event.is_none_or(|(t, _)| te < t) {
+                            first_event = Some((te, k));
+                        }
+                    }
+                }
+            }
+            let t_stop = first_event.map_or(t_new, |e| e.0);
+            let at_breakpoint = first_event.is_none()
+                && (t_new - t_bp).abs() <= BREAKPOINT_TOLERANCE_S * t_bp.abs().max(1.0)
+                && t_new < t_end - BREAKPOINT_TOLERANCE_S;
+            // an output at a breakpoint is written after the switch (right-continuous signals)
+            let limit = if at_breakpoint {
+                t_stop - BREAKPOINT_TOLERANCE_S
+            } else {
+                t_stop + BREAKPOINT_TOLERANCE_S
+            };
+            while t0 + k_out as f64 * dt_out <= limit
+                && t0 + (k_out as f64) * dt_out <= t_end + BREAKPOINT_TOLERANCE_S
+            {
+                let to = (t0 + k_out as f64 * dt_out).min(t_end);
+                bdf.dense(to, &mut buf);
+                let (yy, qq) = buf.split_at(sys.len());
+                rec.record(sys, to, yy, qq)?;
+                k_out += 1;
+            }
+            t_reached = t_stop;
+            progress(t_stop);
+            if let Some((te, k)) = first_event {
+                bdf.dense(te, &mut buf);
+                yn = buf[..sys.len()].to_vec();
+                let qn = buf[sys.len()..].to_vec();
+                sys.signals[k].on_event();
+                bdf.restart(sys, te, &yn, &qn, t_end).map_err(map)?;
+                events = event_values(sys, te, &yn)?;
+                continue;
+            }
+            events = new_events;
+            if at_breakpoint {
+                if apply_breakpoints(sys, t_new, &yn)? {
+                    let qn = bdf.q().to_vec();
+                    bdf.restart(sys, t_new, &yn, &qn, t_end).map_err(map)?;
+                    events = event_values(sys, t_new, &yn)?;
+                }
+                while (t0 + k_out as f64 * dt_out - t_new).abs()
+                    <= BREAKPOINT_TOLERANCE_S * t_new.abs().max(1.0)
+                {
+                    let qn = bdf.q().to_vec();
+                    rec.record(sys, t_new, &yn, &qn)?;
+                    k_out += 1;
+                }
+            }
+        }
+        stats_add(&mut stats, &bdf.stats);
+        y = bdf.y().to_vec();
+        q = bdf.q().to_vec();
+        t_reached = bdf.t();
+        Ok(())
+    })();
+    let error = outcome.err();
+    // ledger from the last row written
+    let ledger = match rec.rows.last() {
+        Some(last) => {
+            let k = columns.len();
+            let (de, ext, thr) = (last[k - 4], last[k - 3], last[k - 1]);
+            let mut elements = Vec::new();
+            let names = sys.element_names();
+            // the final quadratures (complete run) or zeros
+            for (e, name) in names.iter().enumerate() {
+                let b = e * account::COUNT;
+                let g = |a: usize| q.get(b + a).copied().unwrap_or(0.0);
+                elements.push(LedgerEntry {
+                    name: name.clone(),
+                    heat_in_j: g(account::HEAT),
+                    shaft_work_in_j: g(account::SHAFT),
+                    boundary_work_in_j: g(account::BOUNDARY),
+                    advected_energy_in_j: g(account::ADVECTED),
+                    throughput_j: g(account::THROUGHPUT),
+                    mass_in_kg: g(account::MASS),
+                });
+            }
+            let mass_in: f64 = elements.iter().map(|e| e.mass_in_kg).sum();
+            let m_end = snapshot(sys, t_reached, &y)
+                .map(|s| sys.stored(&y, &s).1)
+                .unwrap_or(f64::NAN);
+            Ledger {
+                stored_energy_start_j: e0,
+                stored_energy_end_j: e0 + de,
+                external_energy_in_j: ext,
+                throughput_j: thr,
+                energy_residual_j: de - ext,
+                energy_residual_relative: if thr > 0.0 { (de - ext).abs() / thr } else { 0.0 },
+                mass_start_kg: m0,
+                mass_end_kg: m_end,
+                mass_in_kg: mass_in,
+                mass_residual_relative: if m0 > 0.0 {
+                    (m_end - m0 - mass_in).abs() / m0
+                } else {
+                    0.0
+                },
+                elements,
+            }
+        }
+        None => Ledger {
+            stored_energy_start_j: 0.0,
+            stored_energy_end_j: 0.0,
+            external_energy_in_j: 0.0,
+            throughput_j: 0.0,
+            energy_residual_j: 0.0,
+            energy_residual_relative: 0.0,
+            mass_start_kg: 0.0,
+            mass_end_kg: 0.0,
+            mass_in_kg: 0.0,
+            mass_residual_relative: 0.0,
+            elements: Vec::new(),
+        },
+    };
+    if ledger.energy_residual_relative > settings.residual_warning {
+        let worst = ledger
+            .elements
+            .iter()
+            .filter(|e| e.advected_energy_in_j != 0.0)
+            .max_by(|a, b| {
+                a.advected_energy_in_j
+                    .abs()
+                    .total_cmp(&b.advected_energy_in_j.abs())
+            })
+            .map(|e| e.name.clone())
+            .unwrap_or_else(|| "(no single element)".into());
+        warnings.push(format!(
+            "energy residual {:.3e} of the throughput exceeds {:.0e}; the largest non-conservative term is in '{worst}' (imposed-pressure lumps are integrated in T and close only to the tolerance)",
+            ledger.energy_residual_relative, settings.residual_warning
+        ));
+    }
+    RunResult {
+        columns,
+        rows: rec.rows,
+        ledger,
+        stats,
+        wall_time_s: start.elapsed().as_secs_f64(),
+        simulated_time_s: t_reached - t0,
+        error,
+        warnings,
+    }
+}
+
+fn stats_add(total: &mut BdfStats, s: &BdfStats) {
+    total.steps += s.steps;
+    total.rejected_steps += s.rejected_steps;
+    total.rhs_evaluations += s.rhs_evaluations;
+    total.jacobian_evaluations += s.jacobian_evaluations;
+    total.factorizations += s.factorizations;
+    total.restarts += s.restarts;
+}
+
+/// Locate the zero of signal `k`'s event function in (t0, t1] on the dense output (Illinois).
+fn locate(sys: &System, bdf: &Bdf, k: usize, t0: f64, t1: f64, buf: &mut [f64]) -> Result<f64, SimError> {
+    let n = sys.len();
+    let g = |t: f64, buf: &mut [f64]| -> Result<f64, SimError> {
+        bdf.dense(t, buf);
+        let snap = snapshot(sys, t, &buf[..n])?;
+        let ctx = SignalContext {
+            signals: &snap.signals,
+            fluid: &snap.fluid,
+            thermal: &snap.thermal,
+        };
+        Ok(sys.signals[k].event_function(&ctx).unwrap_or(0.0))
+    };
+    let (mut a, mut b) = (t0, t1);
+    let (mut ga, mut gb) = (g(a, buf)?, g(b, buf)?);
+    let mut side = 0;
+    for _ in 0..100 {
+        if (b - a).abs() < 1e-10 * b.abs().max(1.0) {
+            break;
+        }
+        let c = (a * gb - b * ga) / (gb - ga);
+        let c = if c.is_finite() && c > a && c < b {
+            c
+        } else {
+            0.5 * (a + b)
+        };
+        let gc = g(c, buf)?;
+        if (gc > 0.0) == (gb > 0.0) {
+            b = c;
+            gb = gc;
+            if side == -1 {
+                ga *= 0.5;
+            }
+            side = -1;
+        } else {
+            a = c;
+            ga = gc;
+            if side == 1 {
+                gb *= 0.5;
+            }
+            side = 1;
+        }
+    }
+    Ok(b)
+}

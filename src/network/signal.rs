@@ -1,0 +1,602 @@
+//! Inputs and controls: named scalar signals that parameters of components read.
+//!
+//! | kind | value | discontinuities |
+//! |---|---|---|
+//! | `constant` | c | – |
+//! | `table` | piecewise-linear (or `step`) in time, optionally periodic; CSV time series too | step tables: a breakpoint at every jump; linear tables: none (the integrator steps across samples, PHYSICS.md 1.6) |
+//! | `sine` | `offset + amplitude sin(2π (t − start)/period + phase)` inside `[start, stop)` | at start and stop |
+//! | `gain` | `gain · input + offset` | – |
+//! | `duty-cycle` | 1 while `(t − start − lag) mod P ∈ [0, d P)`, else 0; `d` is sampled from its source at the start of each of its periods and held (PHYSICS.md 6.5, V19) | breakpoints at every switch |
+//! | `pid` | `clamp(bias + k_p (e + I/T_i))`, `e = setpoint − measured`; continuous (`dI/dt = e`) or sampled every `sample_period_s`; anti-windup: `I` stops integrating while the output is clamped and `e` would drive it further | sampled: a breakpoint at every sample |
+//! | `threshold` | 1 once `measured` rises above `on_above`, 0 once it falls below `off_below` (hysteresis) | state events, located on the dense output |
+
+use super::port::Port;
+use super::system::FluidState;
+
+/// A value or a signal.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Source {
+    /// A constant.
+    Value(f64),
+    /// A signal, by index.
+    Signal(usize),
+}
+
+impl Source {
+    fn get(&self, signals: &[f64]) -> f64 {
+        match *self {
+            Source::Value(v) => v,
+            Source::Signal(k) => signals[k],
+        }
+    }
+}
+
+/// What a controller or threshold measures.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Measure {
+    /// Fluid lump temperature (K).
+    FluidTemperature(usize),
+    /// Fluid lump pressure (Pa).
+    FluidPressure(usize),
+    /// Thermal node temperature (K).
+    ThermalTemperature(usize),
+    /// Another signal.
+    Signal(usize),
+}
+
+/// Interpolation of a table.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Interpolation {
+    /// Piecewise linear, held constant outside the table.
+    Linear,
+    /// The value of the last sample at or before t.
+    Step,
+}
+
+/// A signal's definition and discrete state.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SignalKind {
+    /// Constant.
+    Constant(f64),
+    /// Time table.
+    Table {
+        /// Times (s), increasing.
+        time_s: Vec<f64>,
+        /// Values.
+        values: Vec<f64>,
+        /// Interpolation.
+        interpolation: Interpolation,
+        /// Repeat with this period (s).
+        period_s: Option<f64>,
+    },
+    /// Sine wave.
+    Sine {
+        /// Offset.
+        offset: f64,
+        /// Amplitude.
+        amplitude: f64,
+        /// Period (s).
+        period_s: f64,
+        /// Phase (rad).
+        phase_rad: f64,
+        /// Start (s).
+        start_s: f64,
+        /// Stop (s).
+        stop_s: f64,
+    },
+    /// `gain · input + offset`.
+    Gain {
+        /// Input signal.
+        input: usize,
+        /// Gain.
+        gain: f64,
+        /// Offset.
+        offset: f64,
+    },
+    /// Duty-cycled on/off (0 or 1).
+    DutyCycle {
+        /// Period P (s).
+        period_s: f64,
+        /// Lag L (s).
+        lag_s: f64,
+        /// Start of the first period (s) (before start + lag the output is 0).
+        start_s: f64,
+        /// Duty d ∈ [0, 1].
+        duty: Source,
+        /// Held duty of the current period.
+        held: f64,
+        /// Current output.
+        on: bool,
+        /// Start of the current period (s).
+        period_start: f64,
+    },
+    /// PID controller.
+    Pid {
+        /// Measured quantity.
+        measured: Measure,
+        /// Setpoint.
+        setpoint: Source,
+        /// Proportional gain (output per unit error).
+        kp: f64,
+        /// Integral time (s); infinite for no integral action.
+        ti_s: f64,
+        /// Output at zero error and zero integral.
+        bias: f64,
+        /// Output limits.
+        min: f64,
+        /// Output limits.
+        max: f64,
+        /// Sample period (s): `None` for a continuous controller.
+        sample_period_s: Option<f64>,
+        /// Start of sampling (s).
+        start_s: f64,
+        /// Sampled integral (sampled controller) and held output.
+        integral: f64,
+        /// Held output (sampled controller).
+        held: f64,
+        /// Initial integral (continuous controller).
+        initial_integral: f64,
+    },
+    /// Hysteresis threshold (0 or 1).
+    Threshold {
+        /// Measured quantity.
+        measured: Measure,
+        /// Switch on above.
+        on_above: f64,
+        /// Switch off below.
+        off_below: f64,
+        /// Current output.
+        on: bool,
+    },
+}
+
+/// A named signal.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Signal {
+    /// Name.
+    pub name: String,
+    /// Definition.
+    pub kind: SignalKind,
+}
+
+/// What a signal sees while it evaluates.
+pub struct SignalContext<'a> {
+    /// Values of the signals (earlier ones already updated).
+    pub signals: &'a [f64],
+    /// Fluid node states.
+    pub fluid: &'a [FluidState],
+    /// Thermal temperatures.
+    pub thermal: &'a [f64],
+}
+
+fn measure(m: Measure, ctx: &SignalContext) -> f64 {
+    match m {
+        Measure::FluidTemperature(i) => ctx.fluid[i].t,
+        Measure::FluidPressure(i) => ctx.fluid[i].p,
+        Measure::ThermalTemperature(j) => ctx.thermal[j],
+        Measure::Signal(k) => ctx.signals[k],
+    }
+}
+
+/// Tolerance for "at a breakpoint" (s).
+pub const BREAKPOINT_TOLERANCE_S: f64 = 1e-9;
+
+impl Signal {
+    /// Continuous states: (name, absolute tolerance).
+    pub fn states(&self) -> Vec<(String, f64)> {
+        match &self.kind {
+            SignalKind::Pid {
+                sample_period_s: None,
+                ti_s,
+                ..
+            } if ti_s.is_finite() => vec![("integral".into(), 1e-6)],
+            _ => Vec::new(),
+        }
+    }
+
+    /// Initial values of the continuous states.
+    pub fn initial_states(&self) -> Vec<f64> {
+        match &self.kind {
+            SignalKind::Pid {
+                sample_period_s: None,
+                ti_s,
+                initial_integral,
+                ..
+            } if ti_s.is_finite() => vec![*initial_integral],
+            _ => Vec::new(),
+        }
+    }
+
+    /// Ports it measures.
+    pub fn measured_ports(&self) -> Vec<Port> {
+        let m = match &self.kind {
+            SignalKind::Pid {
+                measured,
+                sample_period_s: None,
+                ..
+            } => Some(*measured),
+            SignalKind::Threshold { measured, .. } => Some(*measured),
+            _ => None,
+        };
+        match m {
+            Some(Measure::FluidTemperature(i)) | Some(Measure::FluidPressure(i)) => vec![Port::Fluid(i)],
+            Some(Measure::ThermalTemperature(j)) => vec![Port::Thermal(j)],
+            _ => Vec::new(),
+        }
+    }
+
+    /// Signals it reads.
+    pub fn inputs(&self) -> Vec<usize> {
+        let mut v = Vec::new();
+        let mut src = |s: &Source| {
+            if let Source::Signal(k) = s {
+                v.push(*k)
+            }
+        };
+        match &self.kind {
+            SignalKind::Gain { input, .. } => return vec![*input],
+            SignalKind::DutyCycle { duty, .. } => src(duty),
+            SignalKind::Pid {
+                setpoint, measured, ..
+            } => {
+                src(setpoint);
+                if let Measure::Signal(k) = measured {
+                    v.push(*k);
+                }
+            }
+            SignalKind::Threshold {
+                measured: Measure::Signal(k),
+                ..
+            } => v.push(*k),
+            _ => {}
+        }
+        v
+    }
+
+    /// Whether its value depends on node states during a continuous evaluation.
+    pub fn depends_on_measure(&self, all: &[Signal]) -> bool {
+        !self.measured_ports().is_empty()
+            || self
+                .inputs()
+                .iter()
+                .any(|&k| k < all.len() && all[k].depends_on_measure(all))
+    }
+
+    /// Initial value (before any evaluation).
+    pub fn initial_value(&self) -> f64 {
+        match &self.kind {
+            SignalKind::Constant(c) => *c,
+            SignalKind::Table { values, .. } => values.first().copied().unwrap_or(0.0),
+            _ => 0.0,
+        }
+    }
+
+    /// Value at `t`.
+    pub fn value(&self, t: f64, states: &[f64], ctx: &SignalContext) -> f64 {
+        match &self.kind {
+            SignalKind::Constant(c) => *c,
+            SignalKind::Table {
+                time_s,
+                values,
+                interpolation,
+                period_s,
+            } => table_value(time_s, values, *interpolation, *period_s, t).0,
+            SignalKind::Sine {
+                offset,
+                amplitude,
+                period_s,
+                phase_rad,
+                start_s,
+                stop_s,
+            } => {
+                if t >= *start_s && t < *stop_s {
+                    offset
+                        + amplitude
+                            * (2.0 * std::f64::consts::PI * (t - start_s) / period_s + phase_rad).sin()
+                } else {
+                    *offset
+                }
+            }
+            SignalKind::Gain { input, gain, offset } => gain * ctx.signals[*input] + offset,
+            SignalKind::DutyCycle { on, .. } => f64::from(u8::from(*on)),
+            SignalKind::Pid {
+                measured,
+                setpoint,
+                kp,
+                ti_s,
+                bias,
+                min,
+                max,
+                sample_period_s,
+                held,
+                ..
+            } => match sample_period_s {
+                Some(_) => *held,
+                None => {
+                    let e = setpoint.get(ctx.signals) - measure(*measured, ctx);
+                    let i = if ti_s.is_finite() { states[0] / ti_s } else { 0.0 };
+                    (bias + kp * (e + i)).clamp(*min, *max)
+                }
+            },
+            SignalKind::Threshold { on, .. } => f64::from(u8::from(*on)),
+        }
+    }
+
+    /// dvalue/dt (for imposed pressures: the interpolant's slope).
+    pub fn slope(&self, t: f64, all: &[Signal]) -> f64 {
+        match &self.kind {
+            SignalKind::Table {
+                time_s,
+                values,
+                interpolation,
+                period_s,
+            } => table_value(time_s, values, *interpolation, *period_s, t).1,
+            SignalKind::Sine {
+                amplitude,
+                period_s,
+                phase_rad,
+                start_s,
+                stop_s,
+                ..
+            } if t >= *start_s && t < *stop_s => {
+                let w = 2.0 * std::f64::consts::PI / period_s;
+                amplitude * w * (w * (t - start_s) + phase_rad).cos()
+            }
+            SignalKind::Gain { input, gain, .. } => match all.get(*input) {
+                Some(s) => gain * s.slope(t, all),
+                None => 0.0,
+            },
+            _ => 0.0,
+        }
+    }
+
+    /// Rates of the continuous states.
+    pub fn rates(&self, _t: f64, states: &[f64], ctx: &SignalContext, out: &mut [f64]) {
+        if let SignalKind::Pid {
+            measured,
+            setpoint,
+            kp,
+            ti_s,
+            bias,
+            min,
+            max,
+            ..
+        } = &self.kind
+        {
+            let e = setpoint.get(ctx.signals) - measure(*measured, ctx);
+            let raw = bias + kp * (e + states[0] / ti_s);
+            // conditional integration (anti-windup)
+            let pushing_out = (raw >= *max && kp * e > 0.0) || (raw <= *min && kp * e < 0.0);
+            out[0] = if pushing_out { 0.0 } else { e };
+        }
+    }
+
+    /// The next time after `t` where this signal is discontinuous (`INFINITY` if none).
+    pub fn next_breakpoint(&self, t: f64) -> f64 {
+        let eps = BREAKPOINT_TOLERANCE_S;
+        match &self.kind {
+            SignalKind::Table {
+                time_s,
+                interpolation: Interpolation::Step,
+                period_s,
+                ..
+            } => {
+                let next_in = |tt: f64| time_s.iter().copied().find(|&x| x > tt + eps);
+                match period_s {
+                    None => next_in(t).unwrap_or(f64::INFINITY),
+                    Some(p) => {
+                        let k = (t / p).floor();
+                        let local = t - k * p;
+                        match next_in(local) {
+                            Some(x) if x < *p => k * p + x,
+                            _ => (k + 1.0) * p + time_s.first().copied().unwrap_or(0.0).max(0.0),
+                        }
+                    }
+                }
+            }
+            SignalKind::Sine { start_s, stop_s, .. } => {
+                if t + eps < *start_s {
+                    *start_s
+                } else if t + eps < *stop_s {
+                    *stop_s
+                } else {
+                    f64::INFINITY
+                }
+            }
+            SignalKind::DutyCycle {
+                period_s,
+                lag_s,
+                start_s,
+                held,
+                on,
+                period_start,
+                ..
+            } => {
+                let first = start_s + lag_s;
+                if t + eps < first {
+                    return first;
+                }
+                let off_at = period_start + held * period_s;
+                let next_period = period_start + period_s;
+                if *on && off_at > t + eps && off_at < next_period - eps {
+                    off_at
+                } else {
+                    next_period
+                }
+            }
+            SignalKind::Pid {
+                sample_period_s: Some(ts),
+                start_s,
+                ..
+            } => {
+                if t + eps < *start_s {
+                    *start_s
+                } else {
+                    let k = ((t - start_s) / ts + eps).floor() + 1.0;
+                    start_s + k * ts
+                }
+            }
+            _ => f64::INFINITY,
+        }
+    }
+
+    /// Update the discrete state at a breakpoint `t` (signals earlier in the list have been
+    /// updated already, and `ctx.signals` has their new values).
+    pub fn at_breakpoint(&mut self, t: f64, ctx: &SignalContext) {
+        let eps = 1e-6;
+        match &mut self.kind {
+            SignalKind::DutyCycle {
+                period_s,
+                lag_s,
+                start_s,
+                duty,
+                held,
+                on,
+                period_start,
+            } => {
+                let first = *start_s + *lag_s;
+                if t + eps < first {
+                    return;
+                }
+                let k = ((t - first) / *period_s + eps / *period_s).floor();
+                let ps = first + k * *period_s;
+                if (t - ps).abs() < eps {
+                    // a new period: sample and hold the duty
+                    *period_start = ps;
+                    *held = duty.get(ctx.signals).clamp(0.0, 1.0);
+                    *on = *held > 0.0;
+                } else if (t - (*period_start + *held * *period_s)).abs() < eps {
+                    *on = *held >= 1.0;
+                }
+            }
+            SignalKind::Pid {
+                measured,
+                setpoint,
+                kp,
+                ti_s,
+                bias,
+                min,
+                max,
+                sample_period_s: Some(ts),
+                start_s,
+                integral,
+                held,
+                ..
+            } => {
+                if t + eps < *start_s {
+                    return;
+                }
+                let k = ((t - *start_s) / *ts).round();
+                if (t - (*start_s + k * *ts)).abs() > eps {
+                    return;
+                }
+                let e = setpoint.get(ctx.signals) - measure(*measured, ctx);
+                let trial = *integral + e * *ts;
+                let i_term = |i: f64| if ti_s.is_finite() { i / *ti_s } else { 0.0 };
+                let raw = *bias + *kp * (e + i_term(trial));
+                let pushing_out = (raw > *max && *kp * e > 0.0) || (raw < *min && *kp * e < 0.0);
+                if !pushing_out && ti_s.is_finite() {
+                    *integral = trial;
+                }
+                *held = (*bias + *kp * (e + i_term(*integral))).clamp(*min, *max);
+            }
+            _ => {}
+        }
+    }
+
+    /// State-event function (its zero is a switch), if any.
+    pub fn event_function(&self, ctx: &SignalContext) -> Option<f64> {
+        match &self.kind {
+            SignalKind::Threshold {
+                measured,
+                on_above,
+                off_below,
+                on,
+            } => {
+                let x = measure(*measured, ctx);
+                Some(if *on { x - off_below } else { x - on_above })
+            }
+            _ => None,
+        }
+    }
+
+    /// Apply the switch whose event was located.
+    pub fn on_event(&mut self) {
+        if let SignalKind::Threshold { on, .. } = &mut self.kind {
+            *on = !*on;
+        }
+    }
+
+    /// Initialise discrete states at the start time `t0` (thresholds from the measured value).
+    pub fn initialise(&mut self, t0: f64, ctx: &SignalContext) {
+        match &mut self.kind {
+            SignalKind::Threshold {
+                measured,
+                on_above,
+                on,
+                ..
+            } => {
+                *on = measure(*measured, ctx) > *on_above;
+            }
+            SignalKind::DutyCycle { .. } | SignalKind::Pid { .. } => self.at_breakpoint(t0, ctx),
+            _ => {}
+        }
+    }
+}
+
+/// Value and slope of a table at `t`.
+pub fn table_value(
+    time: &[f64],
+    values: &[f64],
+    interp: Interpolation,
+    period: Option<f64>,
+    t: f64,
+) -> (f64, f64) {
+    let n = time.len();
+    if n == 0 {
+        return (0.0, 0.0);
+    }
+    let t = match period {
+        Some(p) if p > 0.0 => t - (t / p).floor() * p,
+        _ => t,
+    };
+    if t <= time[0] {
+        return (values[0], 0.0);
+    }
+    if t >= time[n - 1] {
+        return (values[n - 1], 0.0);
+    }
+    // last index with time[i] <= t
+    let i = match time.binary_search_by(|x| x.partial_cmp(&t).unwrap_or(std::cmp::Ordering::Less)) {
+        Ok(i) => i,
+        Err(i) => i - 1,
+    };
+    if i + 1 >= n {
+        return (values[n - 1], 0.0);
+    }
+    match interp {
+        Interpolation::Step => (values[i], 0.0),
+        Interpolation::Linear => {
+            let s = (values[i + 1] - values[i]) / (time[i + 1] - time[i]);
+            (values[i] + s * (t - time[i]), s)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn table_interpolates_and_holds() {
+        let t = [0.0, 10.0, 20.0];
+        let v = [1.0, 3.0, 2.0];
+        assert_eq!(table_value(&t, &v, Interpolation::Linear, None, 5.0), (2.0, 0.2));
+        assert_eq!(table_value(&t, &v, Interpolation::Linear, None, 25.0).0, 2.0);
+        assert_eq!(table_value(&t, &v, Interpolation::Step, None, 15.0).0, 3.0);
+        assert_eq!(
+            table_value(&t, &v, Interpolation::Linear, Some(20.0), 25.0).0,
+            2.0
+        );
+    }
+}

@@ -1,0 +1,1389 @@
+//! The assembled network: nodes with their states, components that move mass, energy and heat
+//! between them, signals, and the right-hand side the integrator advances.
+//!
+//! ## States (conservative where the physics allows)
+//! | node | unknowns | equations |
+//! |---|---|---|
+//! | fluid `tank` (own p, T: PHYSICS.md 1.4 `State`) | m, U | `dm/dt = Σṁ`, `dU/dt = Σṁ h_up + Q + P − p dV/dt` (M1, E1) |
+//! | fluid `open-tank` (p fixed, level free) | m, H = U + pV | `dm/dt = Σṁ`, `dH/dt = Σṁ h_up + Q + P` |
+//! | fluid `imposed` (p(t) given: `Imposed`) | T | (T1) `ρVc_p dT/dt = Σṁ_in(h_in − h) + Q + P + βTV dp/dt` |
+//! | fluid `junction` (no volume) | p, T (algebraic) | `0 = Σṁ`, `0 = Σṁ_in (h_in − h)` |
+//! | fluid `plenum` | – | p, T given; outside the system |
+//! | thermal `diffusion` | E | `dE/dt = ΣQ`, `T = T(E)` from C(T) |
+//! | thermal `arithmetic` | T (algebraic) | `0 = ΣQ` |
+//! | thermal `boundary` | – | T given; outside the system |
+//!
+//! (m, U) states satisfy (T2)/(P2) of PHYSICS.md 1.3 exactly (they are the same balances before
+//! the change of variables); the pressure and temperature are recovered from the EOS at every
+//! evaluation. Their advantage is that the stored mass and energy are linear in the unknowns, so
+//! the BDF solution conserves them to round-off and the ledger closes whatever the tolerance.
+//!
+//! ## Ledger
+//! Every transfer across the system boundary (into a plenum or a boundary node, shaft work,
+//! heater power, boundary work of a moving wall or gas charge, exchange with an imposed
+//! pressure source) is booked to the component or node that caused it and integrated as a
+//! quadrature; so is the throughput `Σ(|Q| + |P|)` of every component (PHYSICS.md 1.6).
+
+use super::bdf::{EvalError, OdeSystem};
+use super::fluid::Fluid;
+use super::port::Port;
+use super::signal::{Signal, SignalContext};
+use std::sync::Arc;
+
+/// How a tank's volume behaves.
+#[derive(Debug, Clone, PartialEq)]
+pub enum VolumeLaw {
+    /// Rigid (m³).
+    Fixed(f64),
+    /// Set at every evaluation by a component (cylinder chamber): volume and its rate.
+    Driven,
+    /// Oil side of a gas-charged accumulator (PHYSICS.md 4.7): `V = V_neck + max(V_oil, V_min)`,
+    /// `V_oil = V0 [1 − (p0/p)^(1/n)]` for p > p0 (absolute pressures).
+    GasCharged {
+        /// Gas volume at precharge V0 (m³).
+        gas_volume_m3: f64,
+        /// Precharge p0 (Pa abs).
+        precharge_pa: f64,
+        /// Polytropic exponent n.
+        polytropic_exponent: f64,
+        /// Floor V_min (m³).
+        minimum_volume_m3: f64,
+        /// Neck and port volume (m³).
+        neck_volume_m3: f64,
+    },
+}
+
+impl VolumeLaw {
+    /// Volume and dV/dp at pressure p (GasCharged only; others return their fixed volume).
+    pub fn gas_volume(&self, p: f64) -> (f64, f64) {
+        match *self {
+            VolumeLaw::GasCharged {
+                gas_volume_m3: v0,
+                precharge_pa: p0,
+                polytropic_exponent: n,
+                minimum_volume_m3: vmin,
+                neck_volume_m3: vneck,
+            } => {
+                let (voil, dv) = if p > p0 {
+                    let r = (p0 / p).powf(1.0 / n);
+                    (v0 * (1.0 - r), v0 * r / (n * p))
+                } else {
+                    (0.0, 0.0)
+                };
+                if voil > vmin {
+                    (vneck + voil, dv)
+                } else {
+                    (vneck + vmin, 0.0)
+                }
+            }
+            VolumeLaw::Fixed(v) => (v, 0.0),
+            VolumeLaw::Driven => (f64::NAN, 0.0),
+        }
+    }
+}
+
+/// What a fluid node is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum FluidKind {
+    /// Own pressure and temperature.
+    Tank(VolumeLaw),
+    /// Fixed pressure (Pa), free level (reservoir open to a gas at constant pressure).
+    OpenTank {
+        /// Pressure (Pa abs).
+        pressure_pa: f64,
+        /// Initial liquid volume (m³).
+        initial_volume_m3: f64,
+    },
+    /// Imposed pressure from a signal (Pa abs), volume fixed or driven.
+    Imposed {
+        /// Signal index of p(t).
+        pressure: usize,
+        /// Volume law (Fixed or Driven).
+        volume: VolumeLaw,
+    },
+    /// Fixed p and T from signals.
+    Plenum {
+        /// Signal index of p.
+        pressure: usize,
+        /// Signal index of T.
+        temperature: usize,
+    },
+    /// No volume.
+    Junction,
+}
+
+/// A fluid node.
+#[derive(Debug, Clone)]
+pub struct FluidNode {
+    /// Name.
+    pub name: String,
+    /// Kind.
+    pub kind: FluidKind,
+    /// Initial pressure (Pa abs) and temperature (K).
+    pub initial: (f64, f64),
+    /// First unknown.
+    pub first_state: usize,
+}
+
+/// Temperature law of a diffusion node: `C(T) = c0 + slope (T − T_ref)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Capacitance {
+    /// c0 (J/K).
+    pub c0_j_per_k: f64,
+    /// dC/dT (J/K²).
+    pub slope_j_per_k2: f64,
+    /// T_ref (K).
+    pub reference_k: f64,
+}
+
+impl Capacitance {
+    /// Constant C.
+    pub fn constant(c: f64) -> Self {
+        Self {
+            c0_j_per_k: c,
+            slope_j_per_k2: 0.0,
+            reference_k: 0.0,
+        }
+    }
+    /// C at T.
+    pub fn at(&self, t: f64) -> f64 {
+        self.c0_j_per_k + self.slope_j_per_k2 * (t - self.reference_k)
+    }
+    /// Stored energy `E(T) = ∫_0^T C dT'` (J).
+    pub fn energy(&self, t: f64) -> f64 {
+        let r = self.reference_k;
+        self.c0_j_per_k * t + 0.5 * self.slope_j_per_k2 * ((t - r) * (t - r) - r * r)
+    }
+    /// T with stored energy E.
+    pub fn temperature(&self, e: f64) -> f64 {
+        if self.slope_j_per_k2 == 0.0 {
+            return e / self.c0_j_per_k;
+        }
+        let (a, r) = (self.slope_j_per_k2, self.reference_k);
+        // a/2 (T − r)² + c0 T − a r²/2 − E = 0 → in x = T − r: a/2 x² + c0 x + c0 r − a r²/2 − E
+        let c = self.c0_j_per_k * r - 0.5 * a * r * r - e;
+        let b = self.c0_j_per_k;
+        let disc = (b * b - 2.0 * a * c).max(0.0);
+        let x = -2.0 * c / (b + disc.sqrt());
+        r + x
+    }
+}
+
+/// What a thermal node is.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ThermalKind {
+    /// With capacitance.
+    Diffusion(Capacitance),
+    /// No capacitance: `0 = ΣQ`.
+    Arithmetic,
+    /// T from a signal (K).
+    Boundary {
+        /// Signal index.
+        temperature: usize,
+    },
+}
+
+/// A thermal node.
+#[derive(Debug, Clone)]
+pub struct ThermalNode {
+    /// Name.
+    pub name: String,
+    /// Kind.
+    pub kind: ThermalKind,
+    /// Initial temperature (K).
+    pub initial_k: f64,
+    /// First unknown.
+    pub first_state: usize,
+}
+
+/// Properties of a fluid node at the current evaluation.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct FluidState {
+    /// Pressure (Pa abs).
+    pub p: f64,
+    /// Temperature (K).
+    pub t: f64,
+    /// Specific enthalpy (J/kg).
+    pub h: f64,
+    /// Density (kg/m³).
+    pub rho: f64,
+    /// Specific heat c_p (J/(kg K)).
+    pub cp: f64,
+    /// Volume (m³) (0 for junctions and plenums).
+    pub volume: f64,
+    /// dV/dt (m³/s).
+    pub dvdt: f64,
+    /// Mass (kg).
+    pub mass: f64,
+    /// dp/dt of an imposed pressure (Pa/s).
+    pub dpdt: f64,
+}
+
+/// A component's own unknown.
+#[derive(Debug, Clone)]
+pub struct OwnState {
+    /// Name (output column suffix, with unit).
+    pub name: String,
+    /// Initial value.
+    pub initial: f64,
+    /// Absolute error scale.
+    pub atol: f64,
+    /// Algebraic (0 = f) rather than differential.
+    pub algebraic: bool,
+}
+
+/// Ledger categories booked per element (component or node).
+pub mod account {
+    /// Heat from outside (boundary nodes, heaters) into the system (W).
+    pub const HEAT: usize = 0;
+    /// Shaft work into the fluid (W).
+    pub const SHAFT: usize = 1;
+    /// Boundary work into the fluid (`−p dV/dt`, gas charge, piston) (W).
+    pub const BOUNDARY: usize = 2;
+    /// Energy advected in from plenums and imposed-pressure sources (W).
+    pub const ADVECTED: usize = 3;
+    /// Throughput `Σ |Q| + |P|` of the element (W).
+    pub const THROUGHPUT: usize = 4;
+    /// Mass from outside (kg/s).
+    pub const MASS: usize = 5;
+    /// Number of categories.
+    pub const COUNT: usize = 6;
+    /// Names (with units of the integrals).
+    pub const NAMES: [&str; COUNT] = [
+        "heat_in_j",
+        "shaft_work_in_j",
+        "boundary_work_in_j",
+        "advected_energy_in_j",
+        "throughput_j",
+        "mass_in_kg",
+    ];
+}
+
+/// Accumulators of one evaluation.
+#[derive(Debug, Clone, Default)]
+pub struct Accumulators {
+    /// Net mass inflow per fluid node (kg/s).
+    pub mass: Vec<f64>,
+    /// Net energy inflow per fluid node (W): `Σṁ h_up + Q + P`.
+    pub energy: Vec<f64>,
+    /// Net heat inflow per thermal node (W).
+    pub heat: Vec<f64>,
+    /// Through-flow per fluid node: half the sum of |ṁ| of its paths (kg/s).
+    pub throughflow: Vec<f64>,
+    /// Ledger rates per element and category.
+    pub ledger: Vec<[f64; account::COUNT]>,
+}
+
+/// The view a component has of the network while it evaluates.
+pub struct Ctx<'a> {
+    /// Time (s).
+    pub t: f64,
+    /// Fluid node states.
+    pub fluid: &'a [FluidState],
+    /// Thermal node temperatures (K).
+    pub thermal: &'a [f64],
+    /// Signal values.
+    pub signals: &'a [f64],
+    /// The circuit's fluid.
+    pub props: &'a dyn Fluid,
+    /// The component's own unknowns.
+    pub own: &'a [f64],
+    /// Their derivatives (or residuals, for algebraic ones), to fill.
+    pub own_rate: &'a mut [f64],
+    acc: &'a mut Accumulators,
+    fluid_external: &'a [bool],
+    thermal_external: &'a [bool],
+    element: usize,
+    outputs: Option<&'a mut Vec<f64>>,
+}
+
+impl Ctx<'_> {
+    /// Mass flow `mdot` (kg/s) from fluid node `a` to `b`, carrying the upwind enthalpy.
+    pub fn flow(&mut self, a: usize, b: usize, mdot: f64) {
+        let h = if mdot >= 0.0 {
+            self.fluid[a].h
+        } else {
+            self.fluid[b].h
+        };
+        self.flow_with_enthalpy(a, b, mdot, h);
+    }
+
+    /// Mass flow with a given carried enthalpy (J/kg).
+    pub fn flow_with_enthalpy(&mut self, a: usize, b: usize, mdot: f64, h: f64) {
+        let e = mdot * h;
+        for (node, sign) in [(a, -1.0), (b, 1.0)] {
+            self.acc.throughflow[node] += 0.5 * mdot.abs();
+            self.acc.mass[node] += sign * mdot;
+            self.acc.energy[node] += sign * e;
+            if self.fluid_external[node] {
+                // what enters an outside node leaves the system
+                self.acc.ledger[self.element][account::ADVECTED] -= sign * e;
+                self.acc.ledger[self.element][account::MASS] -= sign * mdot;
+            }
+        }
+    }
+
+    /// Heat `q` (W) from port `from` to port `to`.
+    pub fn heat(&mut self, from: Port, to: Port, q: f64) {
+        self.add_heat(from, -q);
+        self.add_heat(to, q);
+        self.acc.ledger[self.element][account::THROUGHPUT] += q.abs();
+    }
+
+    fn add_heat(&mut self, port: Port, q: f64) {
+        match port {
+            Port::Fluid(i) => {
+                self.acc.energy[i] += q;
+                if self.fluid_external[i] {
+                    self.acc.ledger[self.element][account::HEAT] -= q;
+                }
+            }
+            Port::Thermal(j) => {
+                self.acc.heat[j] += q;
+                if self.thermal_external[j] {
+                    self.acc.ledger[self.element][account::HEAT] -= q;
+                }
+            }
+        }
+    }
+
+    /// Heat `q` (W) from outside the system (a heater) into `to`.
+    pub fn external_heat(&mut self, to: Port, q: f64) {
+        self.add_heat(to, q);
+        self.acc.ledger[self.element][account::HEAT] += q;
+        self.acc.ledger[self.element][account::THROUGHPUT] += q.abs();
+    }
+
+    /// Shaft power `p` (W) delivered to fluid node `i` (negative: taken from it by a motor).
+    pub fn shaft_work(&mut self, i: usize, p: f64) {
+        self.acc.energy[i] += p;
+        self.acc.ledger[self.element][account::SHAFT] += p;
+        self.acc.ledger[self.element][account::THROUGHPUT] += p.abs();
+    }
+
+    /// Count `q` (W) in the component's throughput without moving it (an internal loss).
+    pub fn throughput(&mut self, q: f64) {
+        self.acc.ledger[self.element][account::THROUGHPUT] += q.abs();
+    }
+
+    /// Through-flow of fluid node `i` so far (kg/s): complete for phase-2 components.
+    pub fn throughflow(&self, i: usize) -> f64 {
+        self.acc.throughflow[i]
+    }
+
+    /// Whether outputs are being recorded in this evaluation.
+    pub fn recording(&self) -> bool {
+        self.outputs.is_some()
+    }
+
+    /// Record output values (in the order of [`Component::outputs`]).
+    pub fn output(&mut self, values: &[f64]) {
+        if let Some(o) = self.outputs.as_mut() {
+            o.extend_from_slice(values);
+        }
+    }
+}
+
+/// A network component: one file each under `components/`.
+pub trait Component: Send + Sync {
+    /// The name given in the circuit.
+    fn name(&self) -> &str;
+    /// The nodes it reads and writes.
+    fn ports(&self) -> Vec<Port>;
+    /// The signals it reads.
+    fn signals(&self) -> Vec<usize> {
+        Vec::new()
+    }
+    /// Its own unknowns (tube inertia, ...).
+    fn own_states(&self) -> Vec<OwnState> {
+        Vec::new()
+    }
+    /// Volumes it drives: (fluid node, V (m³), dV/dt (m³/s)).
+    fn drive_volumes(&self, _t: f64, _signals: &[f64], _defs: &[Signal], _out: &mut Vec<(usize, f64, f64)>) {}
+    /// Evaluation phase: 1 for most; 2 for components that read the through-flow of a lump
+    /// (correlation ties, the cooler), evaluated after every flow is known.
+    fn phase(&self) -> u8 {
+        1
+    }
+    /// Add its flows.
+    fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError>;
+    /// Names of the outputs it records (with units), in order.
+    fn outputs(&self) -> Vec<String> {
+        Vec::new()
+    }
+    /// Check the state at an output time (volume, pressure limits): an error stops the run.
+    fn check(&self, _ctx: &Ctx) -> Result<(), EvalError> {
+        Ok(())
+    }
+}
+
+/// Numerical settings of the network (all with defaults).
+#[derive(Debug, Clone, PartialEq)]
+pub struct NetworkSettings {
+    /// Absolute temperature tolerance (K).
+    pub atol_temperature_k: f64,
+    /// Absolute pressure tolerance (Pa).
+    pub atol_pressure_pa: f64,
+    /// Junction energy-equation regularisation (kg/s) when no flow passes.
+    pub junction_regularisation_kg_per_s: f64,
+}
+
+impl Default for NetworkSettings {
+    fn default() -> Self {
+        Self {
+            atol_temperature_k: 1e-5,
+            atol_pressure_pa: 1.0,
+            junction_regularisation_kg_per_s: 1e-9,
+        }
+    }
+}
+
+/// The assembled network.
+pub struct System {
+    /// Fluid.
+    pub props: Arc<dyn Fluid>,
+    /// Fluid nodes.
+    pub fluid_nodes: Vec<FluidNode>,
+    /// Thermal nodes.
+    pub thermal_nodes: Vec<ThermalNode>,
+    /// Components.
+    pub components: Vec<Box<dyn Component>>,
+    /// Signals (evaluated in order; a signal reads only earlier ones).
+    pub signals: Vec<Signal>,
+    /// Numerical settings.
+    pub settings: NetworkSettings,
+    /// First unknown of each component's own states.
+    pub component_first_state: Vec<usize>,
+    /// First unknown of each signal's states.
+    pub signal_first_state: Vec<usize>,
+    n: usize,
+    mass: Vec<f64>,
+    pattern: Vec<Vec<usize>>,
+    atol: Vec<f64>,
+    fluid_external: Vec<bool>,
+    thermal_external: Vec<bool>,
+    /// Guesses for the EOS inversion (last p, T per node).
+    guesses: std::cell::RefCell<Vec<(f64, f64)>>,
+    /// Time frozen for a steady solve.
+    pub frozen_time: Option<f64>,
+    scratch: std::cell::RefCell<Scratch>,
+    /// Unknown names.
+    pub state_names: Vec<String>,
+}
+
+#[derive(Default)]
+struct Scratch {
+    fluid: Vec<FluidState>,
+    thermal: Vec<f64>,
+    signals: Vec<f64>,
+    acc: Accumulators,
+    volumes: Vec<(usize, f64, f64)>,
+}
+
+/// Everything one evaluation computed (for outputs and checks).
+#[derive(Debug, Clone, Default)]
+pub struct Snapshot {
+    /// Fluid node states.
+    pub fluid: Vec<FluidState>,
+    /// Thermal node temperatures (K).
+    pub thermal: Vec<f64>,
+    /// Signal values.
+    pub signals: Vec<f64>,
+    /// Component outputs, concatenated in component order.
+    pub outputs: Vec<f64>,
+    /// Accumulators.
+    pub acc: Accumulators,
+}
+
+impl System {
+    /// Assemble: number the unknowns, build the Jacobian pattern. Nodes and components must
+    /// be complete.
+    pub fn new(
+        props: Arc<dyn Fluid>,
+        mut fluid_nodes: Vec<FluidNode>,
+        mut thermal_nodes: Vec<ThermalNode>,
+        components: Vec<Box<dyn Component>>,
+        signals: Vec<Signal>,
+        settings: NetworkSettings,
+    ) -> Self {
+        let mut n = 0;
+        let mut mass = Vec::new();
+        let mut atol = Vec::new();
+        let mut names = Vec::new();
+        let mut fluid_external = Vec::new();
+        for node in fluid_nodes.iter_mut() {
+            node.first_state = n;
+            let (p0, t0) = node.initial;
+            let rho = props.density(p0, t0);
+            let cp = props.specific_heat(p0, t0);
+            let k = props.bulk_modulus(p0, t0);
+            let vol = match &node.kind {
+                FluidKind::Tank(VolumeLaw::Fixed(v)) => *v,
+                FluidKind::Tank(law @ VolumeLaw::GasCharged { .. }) => law.gas_volume(p0).0,
+                _ => 1e-3,
+            };
+            let m0 = rho * vol;
+            match &node.kind {
+                FluidKind::Tank(_) | FluidKind::OpenTank { .. } => {
+                    mass.extend([1.0, 1.0]);
+                    atol.extend([
+                        m0 * settings.atol_pressure_pa / k,
+                        m0 * cp * settings.atol_temperature_k,
+                    ]);
+                    names.push(format!("{}.mass_kg", node.name));
+                    names.push(format!(
+                        "{}.{}",
+                        node.name,
+                        if matches!(node.kind, FluidKind::OpenTank { .. }) {
+                            "enthalpy_j"
+                        } else {
+                            "internal_energy_j"
+                        }
+                    ));
+                    n += 2;
+                    fluid_external.push(false);
+                }
+                FluidKind::Imposed { .. } => {
+                    mass.push(1.0);
+                    atol.push(settings.atol_temperature_k);
+                    names.push(format!("{}.temperature_k", node.name));
+                    n += 1;
+                    fluid_external.push(false);
+                }
+                FluidKind::Junction => {
+                    mass.extend([0.0, 0.0]);
+                    atol.extend([settings.atol_pressure_pa, settings.atol_temperature_k]);
+                    names.push(format!("{}.pressure_pa", node.name));
+                    names.push(format!("{}.temperature_k", node.name));
+                    n += 2;
+                    fluid_external.push(false);
+                }
+                FluidKind::Plenum { .. } => fluid_external.push(true),
+            }
+        }
+        let mut thermal_external = Vec::new();
+        for node in thermal_nodes.iter_mut() {
+            node.first_state = n;
+            match &node.kind {
+                ThermalKind::Diffusion(c) => {
+                    mass.push(1.0);
+                    atol.push(c.at(node.initial_k) * settings.atol_temperature_k);
+                    names.push(format!("{}.energy_j", node.name));
+                    n += 1;
+                    thermal_external.push(false);
+                }
+                ThermalKind::Arithmetic => {
+                    mass.push(0.0);
+                    atol.push(settings.atol_temperature_k);
+                    names.push(format!("{}.temperature_k", node.name));
+                    n += 1;
+                    thermal_external.push(false);
+                }
+                ThermalKind::Boundary { .. } => thermal_external.push(true),
+            }
+        }
+        let mut component_first_state = Vec::new();
+        for c in &components {
+            component_first_state.push(n);
+            for s in c.own_states() {
+                mass.push(if s.algebraic { 0.0 } else { 1.0 });
+                atol.push(s.atol);
+                names.push(format!("{}.{}", c.name(), s.name));
+                n += 1;
+            }
+        }
+        let mut signal_first_state = Vec::new();
+        for s in &signals {
+            signal_first_state.push(n);
+            for (name, a) in s.states() {
+                mass.push(1.0);
+                atol.push(a);
+                names.push(format!("{}.{}", s.name, name));
+                n += 1;
+            }
+        }
+        let mut sys = Self {
+            props,
+            fluid_nodes,
+            thermal_nodes,
+            components,
+            signals,
+            settings,
+            component_first_state,
+            signal_first_state,
+            n,
+            mass,
+            pattern: Vec::new(),
+            atol,
+            fluid_external,
+            thermal_external,
+            guesses: std::cell::RefCell::new(Vec::new()),
+            frozen_time: None,
+            scratch: std::cell::RefCell::new(Scratch::default()),
+            state_names: names,
+        };
+        sys.guesses = std::cell::RefCell::new(sys.fluid_nodes.iter().map(|f| f.initial).collect());
+        sys.build_pattern();
+        sys
+    }
+
+    fn node_states(&self, port: Port) -> Vec<usize> {
+        match port {
+            Port::Fluid(i) => {
+                let f = &self.fluid_nodes[i];
+                let k = match f.kind {
+                    FluidKind::Tank(_) | FluidKind::OpenTank { .. } | FluidKind::Junction => 2,
+                    FluidKind::Imposed { .. } => 1,
+                    FluidKind::Plenum { .. } => 0,
+                };
+                (f.first_state..f.first_state + k).collect()
+            }
+            Port::Thermal(j) => {
+                let t = &self.thermal_nodes[j];
+                match t.kind {
+                    ThermalKind::Boundary { .. } => Vec::new(),
+                    _ => vec![t.first_state],
+                }
+            }
+        }
+    }
+
+    /// Unknowns a signal's value depends on (its own states and what it measures, recursively).
+    fn signal_dependencies(&self, s: usize, out: &mut Vec<usize>) {
+        let sig = &self.signals[s];
+        let first = self.signal_first_state[s];
+        out.extend(first..first + sig.states().len());
+        for port in sig.measured_ports() {
+            out.extend(self.node_states(port));
+        }
+        for inp in sig.inputs() {
+            self.signal_dependencies(inp, out);
+        }
+    }
+
+    fn build_pattern(&mut self) {
+        let mut cols: Vec<Vec<usize>> = vec![Vec::new(); self.n];
+        let add_block = |rows: &[usize], reads: &[usize], cols: &mut Vec<Vec<usize>>| {
+            for &c in reads {
+                cols[c].extend_from_slice(rows);
+            }
+        };
+        for (k, c) in self.components.iter().enumerate() {
+            let mut writes: Vec<usize> = Vec::new();
+            for p in c.ports() {
+                writes.extend(self.node_states(p));
+            }
+            let first = self.component_first_state[k];
+            writes.extend(first..first + c.own_states().len());
+            let mut reads = writes.clone();
+            for s in c.signals() {
+                self.signal_dependencies(s, &mut reads);
+            }
+            // a driven volume couples to the tank states it drives (already in ports)
+            add_block(&writes, &reads, &mut cols);
+        }
+        for s in 0..self.signals.len() {
+            let first = self.signal_first_state[s];
+            let rows: Vec<usize> = (first..first + self.signals[s].states().len()).collect();
+            if rows.is_empty() {
+                continue;
+            }
+            let mut reads = Vec::new();
+            self.signal_dependencies(s, &mut reads);
+            add_block(&rows, &reads, &mut cols);
+        }
+        for f in 0..self.fluid_nodes.len() {
+            let st = self.node_states(Port::Fluid(f));
+            add_block(&st, &st, &mut cols);
+        }
+        for c in cols.iter_mut() {
+            c.sort_unstable();
+            c.dedup();
+        }
+        self.pattern = cols;
+    }
+
+    /// Number of unknowns.
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    /// Whether there are no unknowns.
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Ledger elements: components first, then fluid nodes.
+    pub fn n_elements(&self) -> usize {
+        self.components.len() + self.fluid_nodes.len()
+    }
+
+    /// Element names (components, then fluid nodes).
+    pub fn element_names(&self) -> Vec<String> {
+        self.components
+            .iter()
+            .map(|c| c.name().to_string())
+            .chain(self.fluid_nodes.iter().map(|f| f.name.clone()))
+            .collect()
+    }
+
+    /// The initial unknowns.
+    pub fn initial_state(&self) -> Vec<f64> {
+        let mut y = vec![0.0; self.n];
+        let props = &*self.props;
+        let mut sig_vals = Vec::new();
+        for s in &self.signals {
+            sig_vals.push(s.initial_value());
+        }
+        for (idx, node) in self.fluid_nodes.iter().enumerate() {
+            let (p, t) = node.initial;
+            let i = node.first_state;
+            match &node.kind {
+                FluidKind::Tank(law) => {
+                    let vol = match law {
+                        VolumeLaw::Fixed(v) => *v,
+                        VolumeLaw::GasCharged { .. } => law.gas_volume(p).0,
+                        VolumeLaw::Driven => self.driven_volume_at(idx, &sig_vals),
+                    };
+                    let m = vol / props.specific_volume(p, t);
+                    y[i] = m;
+                    y[i + 1] = m * props.internal_energy(p, t);
+                }
+                FluidKind::OpenTank {
+                    initial_volume_m3, ..
+                } => {
+                    y[i] = initial_volume_m3 / props.specific_volume(p, t);
+                    y[i + 1] = y[i] * props.enthalpy(p, t);
+                }
+                FluidKind::Imposed { .. } => y[i] = t,
+                FluidKind::Junction => {
+                    y[i] = p;
+                    y[i + 1] = t;
+                }
+                FluidKind::Plenum { .. } => {}
+            }
+        }
+        for node in &self.thermal_nodes {
+            match &node.kind {
+                ThermalKind::Diffusion(c) => y[node.first_state] = c.energy(node.initial_k),
+                ThermalKind::Arithmetic => y[node.first_state] = node.initial_k,
+                ThermalKind::Boundary { .. } => {}
+            }
+        }
+        for (k, c) in self.components.iter().enumerate() {
+            for (j, s) in c.own_states().iter().enumerate() {
+                y[self.component_first_state[k] + j] = s.initial;
+            }
+        }
+        for (k, s) in self.signals.iter().enumerate() {
+            for (j, v) in s.initial_states().iter().enumerate() {
+                y[self.signal_first_state[k] + j] = *v;
+            }
+        }
+        y
+    }
+
+    fn driven_volume_at(&self, idx: usize, sig: &[f64]) -> f64 {
+        let mut out = Vec::new();
+        for c in &self.components {
+            c.drive_volumes(0.0, sig, &self.signals, &mut out);
+        }
+        out.iter()
+            .find(|(i, _, _)| *i == idx)
+            .map(|x| x.1)
+            .unwrap_or(f64::NAN)
+    }
+
+    /// Evaluate everything at (t, y). `f` receives the derivatives (residuals for algebraic
+    /// unknowns); `outputs` (if given) the component outputs.
+    pub fn evaluate(
+        &self,
+        t: f64,
+        y: &[f64],
+        f: &mut [f64],
+        quad: Option<&mut [f64]>,
+        snapshot: Option<&mut Snapshot>,
+    ) -> Result<(), EvalError> {
+        let t = self.frozen_time.unwrap_or(t);
+        let props = &*self.props;
+        let mut scratch = self.scratch.borrow_mut();
+        let Scratch {
+            fluid,
+            thermal,
+            signals,
+            acc,
+            volumes,
+        } = &mut *scratch;
+        let nf = self.fluid_nodes.len();
+        let nt = self.thermal_nodes.len();
+        fluid.resize(nf, FluidState::default());
+        thermal.resize(nt, 0.0);
+        signals.resize(self.signals.len(), 0.0);
+        acc.mass.clear();
+        acc.mass.resize(nf, 0.0);
+        acc.energy.clear();
+        acc.energy.resize(nf, 0.0);
+        acc.heat.clear();
+        acc.heat.resize(nt, 0.0);
+        acc.throughflow.clear();
+        acc.throughflow.resize(nf, 0.0);
+        acc.ledger.clear();
+        acc.ledger.resize(self.n_elements(), [0.0; account::COUNT]);
+        // 1. time-only signals (all signals see measured ports only after node properties)
+        for (k, s) in self.signals.iter().enumerate() {
+            if s.measured_ports().is_empty() && !s.depends_on_measure(&self.signals) {
+                let first = self.signal_first_state[k];
+                let st = &y[first..first + s.states().len()];
+                signals[k] = s.value(
+                    t,
+                    st,
+                    &SignalContext {
+                        signals,
+                        fluid,
+                        thermal,
+                    },
+                );
+            }
+        }
+        // 2. driven volumes
+        volumes.clear();
+        for c in &self.components {
+            c.drive_volumes(t, signals, &self.signals, volumes);
+        }
+        // 3. node properties
+        let mut guesses = self.guesses.borrow_mut();
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            let s = node.first_state;
+            let st = &mut fluid[i];
+            match &node.kind {
+                FluidKind::Tank(law) => {
+                    let (m, u_total) = (y[s], y[s + 1]);
+                    if !(m > 0.0) {
+                        return Err(EvalError {
+                            message: format!("fluid lump '{}': mass {m} kg is not positive", node.name),
+                        });
+                    }
+                    let (p, tt, vol, dvdt) = match law {
+                        VolumeLaw::Fixed(v) => {
+                            let (p, tt) = props
+                                .state_from_volume_energy(v / m, u_total / m, guesses[i])
+                                .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
+                            (p, tt, *v, 0.0)
+                        }
+                        VolumeLaw::Driven => {
+                            let Some(&(_, v, dv)) = volumes.iter().find(|x| x.0 == i) else {
+                                return Err(EvalError {
+                                    message: format!(
+                                        "fluid lump '{}': no component drives its volume",
+                                        node.name
+                                    ),
+                                });
+                            };
+                            if !(v > 0.0) {
+                                return Err(EvalError {
+                                    message: format!(
+                                        "fluid lump '{}': volume {v} m3 is not positive",
+                                        node.name
+                                    ),
+                                });
+                            }
+                            let (p, tt) = props
+                                .state_from_volume_energy(v / m, u_total / m, guesses[i])
+                                .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
+                            (p, tt, v, dv)
+                        }
+                        VolumeLaw::GasCharged { .. } => {
+                            let (p, tt) = gas_charged_state(props, law, m, u_total, guesses[i])
+                                .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
+                            (p, tt, law.gas_volume(p).0, 0.0)
+                        }
+                    };
+                    guesses[i] = (p, tt);
+                    *st = FluidState {
+                        p,
+                        t: tt,
+                        h: props.enthalpy(p, tt),
+                        rho: m / vol,
+                        cp: props.specific_heat(p, tt),
+                        volume: vol,
+                        dvdt,
+                        mass: m,
+                        dpdt: 0.0,
+                    };
+                }
+                FluidKind::OpenTank { pressure_pa, .. } => {
+                    let (m, h_total) = (y[s], y[s + 1]);
+                    if !(m > 0.0) {
+                        return Err(EvalError {
+                            message: format!(
+                                "open tank '{}': mass {m} kg is not positive (ran dry)",
+                                node.name
+                            ),
+                        });
+                    }
+                    let p = *pressure_pa;
+                    let tt = props
+                        .temperature_from_enthalpy(p, h_total / m, guesses[i].1)
+                        .ok_or_else(|| inversion_error(&node.name, m, h_total))?;
+                    guesses[i] = (p, tt);
+                    let v = props.specific_volume(p, tt);
+                    *st = FluidState {
+                        p,
+                        t: tt,
+                        h: h_total / m,
+                        rho: 1.0 / v,
+                        cp: props.specific_heat(p, tt),
+                        volume: m * v,
+                        dvdt: 0.0,
+                        mass: m,
+                        dpdt: 0.0,
+                    };
+                }
+                FluidKind::Imposed { pressure, volume } => {
+                    let tt = y[s];
+                    let p = signals[*pressure];
+                    let dpdt = self.signals[*pressure].slope(t, &self.signals);
+                    let (vol, dvdt) = match volume {
+                        VolumeLaw::Fixed(v) => (*v, 0.0),
+                        _ => match volumes.iter().find(|x| x.0 == i) {
+                            Some(&(_, v, dv)) => (v, dv),
+                            None => {
+                                return Err(EvalError {
+                                    message: format!(
+                                        "fluid lump '{}': no component drives its volume",
+                                        node.name
+                                    ),
+                                })
+                            }
+                        },
+                    };
+                    let rho = props.density(p, tt);
+                    *st = FluidState {
+                        p,
+                        t: tt,
+                        h: props.enthalpy(p, tt),
+                        rho,
+                        cp: props.specific_heat(p, tt),
+                        volume: vol,
+                        dvdt,
+                        mass: rho * vol,
+                        dpdt,
+                    };
+                }
+                FluidKind::Junction => {
+                    let (p, tt) = (y[s], y[s + 1]);
+                    *st = FluidState {
+                        p,
+                        t: tt,
+                        h: props.enthalpy(p, tt),
+                        rho: props.density(p, tt),
+                        cp: props.specific_heat(p, tt),
+                        ..Default::default()
+                    };
+                }
+                FluidKind::Plenum {
+                    pressure,
+                    temperature,
+                } => {
+                    let (p, tt) = (signals[*pressure], signals[*temperature]);
+                    *st = FluidState {
+                        p,
+                        t: tt,
+                        h: props.enthalpy(p, tt),
+                        rho: props.density(p, tt),
+                        cp: props.specific_heat(p, tt),
+                        ..Default::default()
+                    };
+                }
+            }
+            if !(fluid[i].t > 0.0) || !fluid[i].p.is_finite() {
+                return Err(EvalError {
+                    message: format!(
+                        "fluid lump '{}': non-physical state p = {} Pa, T = {} K",
+                        node.name, fluid[i].p, fluid[i].t
+                    ),
+                });
+            }
+        }
+        drop(guesses);
+        for (j, node) in self.thermal_nodes.iter().enumerate() {
+            thermal[j] = match &node.kind {
+                ThermalKind::Diffusion(c) => c.temperature(y[node.first_state]),
+                ThermalKind::Arithmetic => y[node.first_state],
+                ThermalKind::Boundary { temperature } => signals[*temperature],
+            };
+        }
+        // 4. all signals again, now with node properties (state-dependent ones get their value)
+        for (k, s) in self.signals.iter().enumerate() {
+            let first = self.signal_first_state[k];
+            let st = &y[first..first + s.states().len()];
+            signals[k] = s.value(
+                t,
+                st,
+                &SignalContext {
+                    signals,
+                    fluid,
+                    thermal,
+                },
+            );
+        }
+        // 5. components
+        let mut outputs_by: Vec<Vec<f64>> = vec![Vec::new(); self.components.len()];
+        let recording = snapshot.is_some();
+        let order: Vec<usize> = (0..self.components.len())
+            .filter(|&k| self.components[k].phase() == 1)
+            .chain((0..self.components.len()).filter(|&k| self.components[k].phase() != 1))
+            .collect();
+        for &k in &order {
+            let c = &self.components[k];
+            let first = self.component_first_state[k];
+            let nown = c.own_states().len();
+            let (own, rate) = (&y[first..first + nown], &mut f[first..first + nown]);
+            let mut ctx = Ctx {
+                t,
+                fluid,
+                thermal,
+                signals,
+                props,
+                own,
+                own_rate: rate,
+                acc,
+                fluid_external: &self.fluid_external,
+                thermal_external: &self.thermal_external,
+                element: k,
+                outputs: if recording { Some(&mut outputs_by[k]) } else { None },
+            };
+            c.eval(&mut ctx).map_err(|e| EvalError {
+                message: format!("{}: {}", c.name(), e.message),
+            })?;
+        }
+        // 6. node equations
+        let nc = self.components.len();
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            let s = node.first_state;
+            let st = fluid[i];
+            let (dm, de) = (acc.mass[i], acc.energy[i]);
+            let el = nc + i;
+            match &node.kind {
+                FluidKind::Tank(law) => {
+                    f[s] = dm;
+                    match law {
+                        VolumeLaw::GasCharged { .. } => {
+                            // U̇ = E − p V'(p) ṗ with ṗ = p_m ṁ + p_U U̇ (implicit function of the EOS)
+                            let (_, dvdp) = law.gas_volume(st.p);
+                            let (pm, pu) = gas_charged_pressure_derivatives(props, law, st.mass, st.p, st.t);
+                            let du = (de - st.p * dvdp * pm * dm) / (1.0 + st.p * dvdp * pu);
+                            let w = du - de;
+                            f[s + 1] = du;
+                            acc.ledger[el][account::BOUNDARY] += w;
+                            acc.ledger[el][account::THROUGHPUT] += w.abs();
+                        }
+                        _ => {
+                            let w = -st.p * st.dvdt;
+                            f[s + 1] = de + w;
+                            acc.ledger[el][account::BOUNDARY] += w;
+                            acc.ledger[el][account::THROUGHPUT] += w.abs();
+                        }
+                    }
+                }
+                FluidKind::OpenTank { .. } => {
+                    f[s] = dm;
+                    f[s + 1] = de;
+                }
+                FluidKind::Imposed { .. } => {
+                    let (p, tt) = (st.p, st.t);
+                    let v = 1.0 / st.rho;
+                    let beta = props.expansion(p, tt);
+                    // (T1): ρVc_p dT/dt = Σṁ_in (h_in − h) + Q + P + βTV dp/dt
+                    let num = de - st.h * dm + beta * tt * st.volume * st.dpdt;
+                    let dtdt = num / (st.mass * st.cp);
+                    f[s] = dtdt;
+                    // exchange with the pressure source: dE/dt − (E_in − p dV/dt)
+                    let (vt, vp) = (
+                        props.volume_temperature_derivative(p, tt),
+                        props.volume_pressure_derivative(p, tt),
+                    );
+                    let (ht, hp) = (st.cp, props.enthalpy_pressure_derivative(p, tt));
+                    let dv = vt * dtdt + vp * st.dpdt;
+                    let dh = ht * dtdt + hp * st.dpdt;
+                    let de_dt = st.dvdt * st.h / v + st.volume * (dh * v - st.h * dv) / (v * v)
+                        - st.dpdt * st.volume
+                        - p * st.dvdt;
+                    let w = -p * st.dvdt;
+                    let x = de_dt - de - w;
+                    let dm_src = st.dvdt / v - st.volume * dv / (v * v) - dm;
+                    acc.ledger[el][account::BOUNDARY] += w;
+                    acc.ledger[el][account::ADVECTED] += x;
+                    acc.ledger[el][account::MASS] += dm_src;
+                    acc.ledger[el][account::THROUGHPUT] += w.abs() + x.abs();
+                }
+                FluidKind::Junction => {
+                    f[s] = dm;
+                    let eps = self.settings.junction_regularisation_kg_per_s;
+                    f[s + 1] = (de - st.h * dm) / st.cp + eps * (node.initial.1 - st.t);
+                }
+                FluidKind::Plenum { .. } => {}
+            }
+        }
+        for (j, node) in self.thermal_nodes.iter().enumerate() {
+            match node.kind {
+                ThermalKind::Diffusion(_) | ThermalKind::Arithmetic => f[node.first_state] = acc.heat[j],
+                ThermalKind::Boundary { .. } => {}
+            }
+        }
+        // 7. signal states
+        for (k, s) in self.signals.iter().enumerate() {
+            let first = self.signal_first_state[k];
+            let ns = s.states().len();
+            if ns > 0 {
+                s.rates(
+                    t,
+                    &y[first..first + ns],
+                    &SignalContext {
+                        signals,
+                        fluid,
+                        thermal,
+                    },
+                    &mut f[first..first + ns],
+                );
+            }
+        }
+        if let Some(q) = quad {
+            let nel = self.n_elements();
+            for e in 0..nel {
+                for a in 0..account::COUNT {
+                    q[e * account::COUNT + a] = acc.ledger[e][a];
+                }
+            }
+        }
+        if let Some(snap) = snapshot {
+            snap.fluid = fluid.clone();
+            snap.thermal = thermal.clone();
+            snap.signals = signals.clone();
+            snap.outputs = outputs_by.concat();
+            snap.acc = acc.clone();
+            // component checks
+            for (k, c) in self.components.iter().enumerate() {
+                let first = self.component_first_state[k];
+                let nown = c.own_states().len();
+                let mut dummy = vec![0.0; nown];
+                let mut acc2 = Accumulators {
+                    mass: vec![0.0; nf],
+                    energy: vec![0.0; nf],
+                    heat: vec![0.0; nt],
+                    throughflow: vec![0.0; nf],
+                    ledger: vec![[0.0; account::COUNT]; self.n_elements()],
+                };
+                let ctx = Ctx {
+                    t,
+                    fluid,
+                    thermal,
+                    signals,
+                    props,
+                    own: &y[first..first + nown],
+                    own_rate: &mut dummy,
+                    acc: &mut acc2,
+                    fluid_external: &self.fluid_external,
+                    thermal_external: &self.thermal_external,
+                    element: k,
+                    outputs: None,
+                };
+                c.check(&ctx).map_err(|e| EvalError {
+                    message: format!("{}: {}", c.name(), e.message),
+                })?;
+            }
+            for (i, node) in self.fluid_nodes.iter().enumerate() {
+                let pv = props.vapour_pressure(fluid[i].t);
+                if !matches!(node.kind, FluidKind::Plenum { .. }) && fluid[i].p < pv {
+                    return Err(EvalError {
+                        message: format!(
+                            "fluid lump '{}': pressure {:.6e} Pa is below the vapour pressure {pv} Pa (T = {:.3} K)",
+                            node.name, fluid[i].p, fluid[i].t
+                        ),
+                    });
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Stored energy (J) and mass (kg) of the system at `y` (given the snapshot's fluid states):
+    /// Σ U of tanks and imposed lumps, Σ H of open tanks, Σ E of diffusion nodes.
+    pub fn stored(&self, y: &[f64], snap: &Snapshot) -> (f64, f64) {
+        let props = &*self.props;
+        let (mut e, mut m) = (0.0, 0.0);
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            let s = node.first_state;
+            match node.kind {
+                FluidKind::Tank(_) | FluidKind::OpenTank { .. } => {
+                    m += y[s];
+                    e += y[s + 1];
+                }
+                FluidKind::Imposed { .. } => {
+                    let st = snap.fluid[i];
+                    m += st.mass;
+                    e += st.mass * props.internal_energy(st.p, st.t);
+                }
+                _ => {}
+            }
+        }
+        for node in &self.thermal_nodes {
+            if let ThermalKind::Diffusion(_) = node.kind {
+                e += y[node.first_state];
+            }
+        }
+        (e, m)
+    }
+
+    /// Stored energy of each fluid and thermal node (J), for per-component reporting.
+    pub fn node_energies(&self, y: &[f64], snap: &Snapshot) -> Vec<(String, f64)> {
+        let props = &*self.props;
+        let mut out = Vec::new();
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            let s = node.first_state;
+            let e = match node.kind {
+                FluidKind::Tank(_) | FluidKind::OpenTank { .. } => y[s + 1],
+                FluidKind::Imposed { .. } => {
+                    snap.fluid[i].mass * props.internal_energy(snap.fluid[i].p, snap.fluid[i].t)
+                }
+                _ => continue,
+            };
+            out.push((node.name.clone(), e));
+        }
+        for node in &self.thermal_nodes {
+            if let ThermalKind::Diffusion(_) = node.kind {
+                out.push((node.name.clone(), y[node.first_state]));
+            }
+        }
+        out
+    }
+}
+
+fn inversion_error(name: &str, m: f64, e: f64) -> EvalError {
+    EvalError {
+        message: format!("fluid lump '{name}': no (p, T) for mass {m} kg and energy {e} J (equation of state inversion failed)"),
+    }
+}
+
+/// (p, T) of a gas-charged oil volume with mass m and internal energy U: solve
+/// `m v(p,T) = V(p)`, `m u(p,T) = U` by Newton.
+fn gas_charged_state(
+    props: &dyn Fluid,
+    law: &VolumeLaw,
+    m: f64,
+    u_total: f64,
+    guess: (f64, f64),
+) -> Option<(f64, f64)> {
+    let (mut p, mut t) = guess;
+    let u = u_total / m;
+    for _ in 0..60 {
+        let (vol, dvdp) = law.gas_volume(p);
+        let v = props.specific_volume(p, t);
+        let r1 = m * v - vol;
+        let r2 = props.internal_energy(p, t) - u;
+        let (vt, vp) = (
+            props.volume_temperature_derivative(p, t),
+            props.volume_pressure_derivative(p, t),
+        );
+        let (ht, hp) = (
+            props.specific_heat(p, t),
+            props.enthalpy_pressure_derivative(p, t),
+        );
+        let (ut, up) = (ht - p * vt, hp - v - p * vp);
+        let a11 = m * vp - dvdp;
+        let a12 = m * vt;
+        let det = a11 * ut - a12 * up;
+        if det == 0.0 || !det.is_finite() {
+            return None;
+        }
+        let dp = (r1 * ut - a12 * r2) / det;
+        let dt = (a11 * r2 - up * r1) / det;
+        // damp pressure steps (the volume law is very soft near the precharge)
+        let dp = dp.clamp(-0.5 * p, 0.5 * p);
+        p -= dp;
+        t -= dt;
+        if !(p > 0.0) || !(t > 0.0) {
+            return None;
+        }
+        if dp.abs() < 1e-10 * p && dt.abs() < 1e-12 * t {
+            return Some((p, t));
+        }
+    }
+    None
+}
+
+/// ∂p/∂m and ∂p/∂U of the gas-charged inversion at (p, T).
+fn gas_charged_pressure_derivatives(
+    props: &dyn Fluid,
+    law: &VolumeLaw,
+    m: f64,
+    p: f64,
+    t: f64,
+) -> (f64, f64) {
+    let (_, dvdp) = law.gas_volume(p);
+    let v = props.specific_volume(p, t);
+    let (vt, vp) = (
+        props.volume_temperature_derivative(p, t),
+        props.volume_pressure_derivative(p, t),
+    );
+    let (ht, hp) = (
+        props.specific_heat(p, t),
+        props.enthalpy_pressure_derivative(p, t),
+    );
+    let (ut, up) = (ht - p * vt, hp - v - p * vp);
+    // residuals r1 = m v − V(p), r2 = m u − U; A [dp, dT] = −∂r/∂(m,U) [dm, dU]
+    let a = [[m * vp - dvdp, m * vt], [m * up, m * ut]];
+    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+    let u = props.internal_energy(p, t);
+    // ∂r/∂m = [v, u], ∂r/∂U = [0, −1]
+    let solve = |b0: f64, b1: f64| (b0 * a[1][1] - a[0][1] * b1) / det;
+    (solve(-v, -u), solve(0.0, 1.0))
+}
+
+impl OdeSystem for System {
+    fn n(&self) -> usize {
+        self.n
+    }
+    fn n_quadrature(&self) -> usize {
+        self.n_elements() * account::COUNT
+    }
+    fn mass(&self) -> &[f64] {
+        &self.mass
+    }
+    fn pattern(&self) -> &[Vec<usize>] {
+        &self.pattern
+    }
+    fn error_scale(&self, y: &[f64], rtol: f64, scale: &mut [f64]) {
+        let props = &*self.props;
+        for i in 0..self.n {
+            scale[i] = self.atol[i] + rtol * y[i].abs();
+        }
+        let guesses = self.guesses.borrow();
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            let s = node.first_state;
+            if let FluidKind::Tank(_) | FluidKind::OpenTank { .. } = node.kind {
+                // datum-free: m from its pressure resolution, U from m c_p T
+                let (p, t) = guesses[i];
+                let m = y[s].abs();
+                let k = props.bulk_modulus(p, t);
+                let cp = props.specific_heat(p, t);
+                scale[s] = m * (self.settings.atol_pressure_pa + rtol * p.abs()) / k;
+                scale[s + 1] = m * cp * (self.settings.atol_temperature_k + rtol * t);
+            }
+        }
+        for node in &self.thermal_nodes {
+            if let ThermalKind::Diffusion(c) = node.kind {
+                let s = node.first_state;
+                let t = c.temperature(y[s]);
+                scale[s] = c.at(t).abs() * (self.settings.atol_temperature_k + rtol * t.abs());
+            }
+        }
+    }
+    fn rhs(&mut self, t: f64, y: &[f64], f: &mut [f64]) -> Result<(), EvalError> {
+        self.evaluate(t, y, f, None, None)
+    }
+    fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError> {
+        let mut f = vec![0.0; self.n];
+        self.evaluate(t, y, &mut f, Some(g), None)
+    }
+}
