@@ -41,6 +41,24 @@ enum Command {
     Fit(Box<FitArgs>),
     /// Run a lumped thermal-hydraulic circuit (TOML): CSV of every state, ledger, plots, summary.
     Simulate(SimulateArgs),
+    /// Run a parameter study of a circuit (grid, one-at-a-time or Monte Carlo) in parallel:
+    /// one table of the chosen outputs and, one-at-a-time, tornado plots.
+    Sweep(SweepArgs),
+}
+
+#[derive(Args)]
+struct SweepArgs {
+    /// Study file (TOML; see the `lumpkit::network::sweep` docs).
+    study: PathBuf,
+    /// Output folder (sweep.csv, sweep.json, tornado_*.png/svg).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Threads (default: the study's `threads`, else all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Print the JSON summary on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -429,6 +447,7 @@ fn main() {
         Command::Reduce(a) => run_reduce(a),
         Command::Fit(a) => run_fit(*a),
         Command::Simulate(a) => run_simulate(a),
+        Command::Sweep(a) => run_sweep(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -1019,6 +1038,59 @@ fn run_simulate(a: SimulateArgs) -> Result<()> {
             "{}: simulation failed {e} (results up to that time are in {})",
             a.circuit.display(),
             out.display()
+        );
+    }
+    Ok(())
+}
+
+fn run_sweep(a: SweepArgs) -> Result<()> {
+    use lumpkit::network::sweep;
+    let mut study = sweep::load(&a.study)?;
+    if let Some(t) = a.threads {
+        study.threads = t.max(1);
+    }
+    let out = a.out.clone().unwrap_or_else(|| {
+        let stem = a
+            .study
+            .file_stem()
+            .map(|s| s.to_string_lossy().to_string())
+            .unwrap_or("study".into());
+        PathBuf::from(format!("{stem}.results"))
+    });
+    let n = sweep::design(&study).len();
+    let mut bar = Bar(None);
+    if !a.json {
+        bar.begin("sweep", n as u64);
+    }
+    let started = Instant::now();
+    let runs = sweep::run_study(&study, |_, _| bar.advance(1))?;
+    bar.end();
+    let files = sweep::write(&out, &study, &runs).map_err(|e| anyhow::anyhow!(e))?;
+    let failed = runs.iter().filter(|r| r.error.is_some()).count();
+    if a.json {
+        let text = std::fs::read_to_string(out.join("sweep.json"))?;
+        println!("{text}");
+    } else {
+        eprintln!(
+            "{} runs ({} failed) on {} threads in {:.2} s",
+            runs.len(),
+            failed,
+            study.threads,
+            started.elapsed().as_secs_f64()
+        );
+        for f in &files {
+            eprintln!("wrote {}", f.display());
+        }
+    }
+    if failed > 0 {
+        for r in runs.iter().filter_map(|r| r.error.as_ref()).take(3) {
+            eprintln!("failed run: {r}");
+        }
+        anyhow::bail!(
+            "{}: {failed} of {} runs failed (see {})",
+            a.study.display(),
+            runs.len(),
+            out.join("sweep.csv").display()
         );
     }
     Ok(())

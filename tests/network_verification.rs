@@ -713,6 +713,6 @@ fn failures_report_time_component_and_state_and_keep_results() {
         e.message.contains("fluid lump 'low'") && e.message.contains("below the vapour pressure"),
         "{e}"
     );
-    assert!(e.time_s > 0.0 && e.time_s < 1.0);
+    assert!(e.time_s > 0.0 && e.time_s < 1.0, "{e}");
     assert!(!r.rows.is_empty());
 }

@@ -93,6 +93,8 @@ pub struct BdfStats {
     pub steps: usize,
     /// Rejected steps (error test or Newton failure).
     pub rejected_steps: usize,
+    /// Of those, Newton failures.
+    pub newton_failures: usize,
     /// Right-hand side evaluations (including those of the Jacobian).
     pub rhs_evaluations: usize,
     /// Jacobian evaluations.
@@ -217,6 +219,7 @@ pub struct Bdf {
     /// Counters.
     pub stats: BdfStats,
     // scratch
+    work: Vec<Vec<f64>>,
     f: Vec<f64>,
     g: Vec<f64>,
     scale: Vec<f64>,
@@ -322,6 +325,15 @@ impl Bdf {
             error_const,
             last: None,
             stats: BdfStats::default(),
+            work: vec![
+                vec![0.0; n + nq],
+                vec![0.0; n + nq],
+                vec![0.0; n],
+                vec![0.0; n],
+                vec![0.0; n],
+                vec![0.0; n],
+                vec![0.0; n + nq],
+            ],
             f: vec![0.0; n],
             g: vec![0.0; nq],
             scale: vec![0.0; n],
@@ -343,6 +355,11 @@ impl Bdf {
     /// Current quadratures.
     pub fn q(&self) -> &[f64] {
         &self.d[0][self.n..]
+    }
+
+    /// Number of column groups of the finite-difference Jacobian (RHS evaluations per Jacobian).
+    pub fn jacobian_colors(&self) -> usize {
+        self.jac.colors.len()
     }
 
     /// Current order.
@@ -513,7 +530,6 @@ impl Bdf {
 
     /// Take one step, never past `t_stop`. Returns the new time.
     pub fn step(&mut self, system: &mut dyn OdeSystem, t_stop: f64) -> Result<f64, StepError> {
-        let (n, nq) = (self.n, self.nq);
         let rtol = self.settings.rtol;
         let max_step = self.settings.max_step_s;
         let mass: Vec<f64> = system.mass().to_vec();
@@ -526,12 +542,27 @@ impl Bdf {
             self.n_equal_steps = 0;
             self.factor = None;
         }
-        let mut y_pred = vec![0.0; n + nq];
-        let mut psi = vec![0.0; n + nq];
-        let mut y = vec![0.0; n];
-        let mut dsum = vec![0.0; n];
-        let mut rhs = vec![0.0; n];
-        let mut scale = vec![0.0; n];
+        let mut work = std::mem::take(&mut self.work);
+        let result = self.step_with(system, t_stop, &mass, newton_tol, min_step, &mut work);
+        self.work = work;
+        result
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn step_with(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        t_stop: f64,
+        mass: &[f64],
+        newton_tol: f64,
+        min_step: f64,
+        work: &mut [Vec<f64>],
+    ) -> Result<f64, StepError> {
+        let (n, nq) = (self.n, self.nq);
+        let rtol = self.settings.rtol;
+        let [y_pred, psi, y, dsum, rhs, scale, d_full] = work else {
+            unreachable!("seven work vectors")
+        };
         loop {
             if self.h_abs < min_step {
                 return Err(StepError::StepTooSmall {
@@ -555,7 +586,7 @@ impl Bdf {
                 y_pred[c] = (0..=order).map(|i| self.d[i][c]).sum();
                 psi[c] = (1..=order).map(|i| self.gamma[i] * self.d[i][c]).sum::<f64>() / self.alpha[order];
             }
-            system.error_scale(&y_pred[..n], rtol, &mut scale);
+            system.error_scale(&y_pred[..n], rtol, scale);
             let c = h / self.alpha[order];
             // Simplified Newton.
             let mut converged;
@@ -567,7 +598,7 @@ impl Bdf {
                         self.evaluate_jacobian(system, t_new, &y_pred[..n])?;
                         self.need_jacobian = false;
                     }
-                    self.factorize(&mass, c)?;
+                    self.factorize(mass, c)?;
                 }
                 y.copy_from_slice(&y_pred[..n]);
                 dsum.iter_mut().for_each(|x| *x = 0.0);
@@ -575,7 +606,7 @@ impl Bdf {
                 converged = false;
                 for k in 0..NEWTON_MAX_ITER {
                     n_iter = k + 1;
-                    if let Err(e) = system.rhs(t_new, &y, &mut self.f) {
+                    if let Err(e) = system.rhs(t_new, y, &mut self.f) {
                         eval_failed = Some(e);
                         break;
                     }
@@ -589,8 +620,8 @@ impl Bdf {
                     for i in 0..n {
                         rhs[i] = c * self.f[i] - mass[i] * (psi[i] + dsum[i]);
                     }
-                    self.solve(&mut rhs);
-                    let dy_norm = rms(&rhs, &scale);
+                    self.solve(rhs);
+                    let dy_norm = rms(rhs, scale);
                     let rate = dy_norm_old.map(|o| dy_norm / o);
                     if let Some(r) = rate {
                         if r >= 1.0 || r.powi((NEWTON_MAX_ITER - k) as i32) / (1.0 - r) * dy_norm > newton_tol
@@ -623,6 +654,7 @@ impl Bdf {
             }
             if !converged {
                 self.stats.rejected_steps += 1;
+                self.stats.newton_failures += 1;
                 let factor = 0.5;
                 self.h_abs *= factor;
                 change_d(&mut self.d, self.order, factor);
@@ -636,10 +668,9 @@ impl Bdf {
                 continue;
             }
             let safety = 0.9 * (2 * NEWTON_MAX_ITER + 1) as f64 / (2 * NEWTON_MAX_ITER + n_iter) as f64;
-            system.error_scale(&y, rtol, &mut scale);
+            system.error_scale(y, rtol, scale);
             let ec = self.error_const[order];
-            let err: Vec<f64> = dsum.iter().map(|d| ec * d).collect();
-            let error_norm = rms(&err, &scale);
+            let error_norm = ec * rms(dsum, scale);
             if error_norm > 1.0 {
                 self.stats.rejected_steps += 1;
                 let factor = MIN_FACTOR.max(safety * error_norm.powf(-1.0 / (order as f64 + 1.0)));
@@ -650,11 +681,10 @@ impl Bdf {
                 continue;
             }
             // Accepted: quadratures by the same formula, then update the differences.
-            let mut d_full = vec![0.0; n + nq];
-            d_full[..n].copy_from_slice(&dsum);
+            d_full[..n].copy_from_slice(dsum);
             if nq > 0 {
                 system
-                    .quadrature(t_new, &y, &mut self.g)
+                    .quadrature(t_new, y, &mut self.g)
                     .map_err(|error| StepError::Eval { time_s: t_new, error })?;
                 for i in 0..nq {
                     d_full[n + i] = c * self.g[i] - psi[n + i];
@@ -680,18 +710,12 @@ impl Bdf {
                 return Ok(self.t);
             }
             let err_m = if order > 1 {
-                let v: Vec<f64> = (0..n)
-                    .map(|i| self.error_const[order - 1] * self.d[order][i])
-                    .collect();
-                rms(&v, &scale)
+                self.error_const[order - 1] * rms(&self.d[order][..n], scale)
             } else {
                 f64::INFINITY
             };
             let err_p = if order < self.settings.max_order.min(MAX_ORDER) {
-                let v: Vec<f64> = (0..n)
-                    .map(|i| self.error_const[order + 1] * self.d[order + 2][i])
-                    .collect();
-                rms(&v, &scale)
+                self.error_const[order + 1] * rms(&self.d[order + 2][..n], scale)
             } else {
                 f64::INFINITY
             };

@@ -12,6 +12,7 @@
 //! - [`bdf`]: the stiff variable-order BDF integrator with algebraic equations and quadratures.
 //! - [`run`]: steady start, transient with breakpoints and events, outputs and ledger.
 //! - [`circuit`]: the TOML circuit format.
+//! - [`sweep`]: parameter studies (grid, one-at-a-time, Monte Carlo) in parallel, tornado plots.
 //!
 //! ```no_run
 //! let mut c = lumpkit::network::circuit::load(std::path::Path::new("examples/network/rc.toml")).unwrap();
@@ -27,4 +28,5 @@ pub mod output;
 pub mod port;
 pub mod run;
 pub mod signal;
+pub mod sweep;
 pub mod system;

@@ -151,11 +151,8 @@ pub fn markdown(name: &str, circuit_file: &Path, r: &RunResult) -> String {
         l.throughput_j,
         l.mass_residual_relative
     );
-    s += "| element | heat in (J) | shaft work in (J) | boundary work in (J) | advected in (J) | throughput (J) |\n|---|---|---|---|---|---|\n";
+    s += "| element | heat in (J) | shaft work in (J) | boundary work in (J) | advected in (J) | mass in (kg) |\n|---|---|---|---|---|---|\n";
     for e in &l.elements {
-        if e.throughput_j == 0.0 && e.heat_in_j == 0.0 && e.advected_energy_in_j == 0.0 {
-            continue;
-        }
         s += &format!(
             "| {} | {:.4e} | {:.4e} | {:.4e} | {:.4e} | {:.4e} |\n",
             e.name,

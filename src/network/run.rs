@@ -97,7 +97,7 @@ pub struct LedgerEntry {
     pub boundary_work_in_j: f64,
     /// Energy advected in from outside (J).
     pub advected_energy_in_j: f64,
-    /// Throughput (J).
+    /// Throughput (J) (kept in the global total only; 0 here).
     pub throughput_j: f64,
     /// Mass in from outside (kg).
     pub mass_in_kg: f64,
@@ -202,16 +202,39 @@ impl Recorder {
 }
 
 fn external_and_throughput(sys: &System, q: &[f64]) -> (f64, f64) {
-    let (mut ext, mut thr) = (0.0, 0.0);
-    for e in 0..sys.n_elements() {
-        let b = e * account::COUNT;
-        ext += q[b + account::HEAT]
-            + q[b + account::SHAFT]
-            + q[b + account::BOUNDARY]
-            + q[b + account::ADVECTED];
-        thr += q[b + account::THROUGHPUT];
+    let energy = |a: usize| {
+        a == account::HEAT || a == account::SHAFT || a == account::BOUNDARY || a == account::ADVECTED
+    };
+    let nm = sys.quad_map.len();
+    let mut ext: f64 = (0..nm).filter(|&s| energy(sys.quad_map[s].1)).map(|s| q[s]).sum();
+    ext += (0..account::COUNT)
+        .filter(|&a| energy(a))
+        .map(|a| q[nm + a])
+        .sum::<f64>();
+    (ext, q[nm + account::THROUGHPUT])
+}
+
+/// Per-element ledger integrals from the quadratures.
+fn element_ledger(sys: &System, q: &[f64]) -> Vec<LedgerEntry> {
+    let names = sys.element_names();
+    let mut rows = vec![[0.0; account::COUNT]; names.len()];
+    for (slot, &(e, a)) in sys.quad_map.iter().enumerate() {
+        rows[e][a] += q.get(slot).copied().unwrap_or(0.0);
     }
-    (ext, thr)
+    names
+        .into_iter()
+        .zip(rows)
+        .filter(|(_, r)| r.iter().any(|x| *x != 0.0))
+        .map(|(name, r)| LedgerEntry {
+            name,
+            heat_in_j: r[account::HEAT],
+            shaft_work_in_j: r[account::SHAFT],
+            boundary_work_in_j: r[account::BOUNDARY],
+            advected_energy_in_j: r[account::ADVECTED],
+            throughput_j: r[account::THROUGHPUT],
+            mass_in_kg: r[account::MASS],
+        })
+        .collect()
 }
 
 /// Make the algebraic unknowns consistent at (t, y) by Newton on them alone.
@@ -364,6 +387,13 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<bool, SimErr
 }
 
 fn event_values(sys: &System, t: f64, y: &[f64]) -> Result<Vec<Option<f64>>, SimError> {
+    if !sys
+        .signals
+        .iter()
+        .any(|s| matches!(s.kind, super::signal::SignalKind::Threshold { .. }))
+    {
+        return Ok(vec![None; sys.signals.len()]);
+    }
     let snap = snapshot(sys, t, y)?;
     let ctx = SignalContext {
         signals: &snap.signals,
@@ -425,6 +455,14 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
         rec.record(sys, t0, &y, &q)?;
         let map = |e: StepError| step_error(e, "transient");
         let mut bdf = Bdf::new(sys, t0, &y, &q, settings.bdf.clone(), t_end).map_err(map)?;
+        if std::env::var_os("LUMPKIT_DEBUG_BDF").is_some() {
+            eprintln!(
+                "bdf: {} unknowns, {} quadratures, {} Jacobian colours",
+                sys.len(),
+                sys.n_quadrature(),
+                bdf.jacobian_colors()
+            );
+        }
         let dt_out = settings.output_interval_s;
         let mut k_out = 1usize;
         let mut events = event_values(sys, t0, &y)?;
@@ -441,6 +479,9 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
             };
             // state events in (t_old, t_new]
             let mut yn = bdf.y().to_vec();
+            if sys.pressure_alarm(&yn) {
+                snapshot(sys, t_new, &yn)?;
+            }
             let new_events = event_values(sys, t_new, &yn)?;
             let mut first_event: Option<(f64, usize)> = None;
             for (k, (a, b)) in events.iter().zip(&new_events).enumerate() {
@@ -511,23 +552,10 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
         Some(last) => {
             let k = columns.len();
             let (de, ext, thr) = (last[k - 4], last[k - 3], last[k - 1]);
-            let mut elements = Vec::new();
-            let names = sys.element_names();
-            // the final quadratures (complete run) or zeros
-            for (e, name) in names.iter().enumerate() {
-                let b = e * account::COUNT;
-                let g = |a: usize| q.get(b + a).copied().unwrap_or(0.0);
-                elements.push(LedgerEntry {
-                    name: name.clone(),
-                    heat_in_j: g(account::HEAT),
-                    shaft_work_in_j: g(account::SHAFT),
-                    boundary_work_in_j: g(account::BOUNDARY),
-                    advected_energy_in_j: g(account::ADVECTED),
-                    throughput_j: g(account::THROUGHPUT),
-                    mass_in_kg: g(account::MASS),
-                });
-            }
-            let mass_in: f64 = elements.iter().map(|e| e.mass_in_kg).sum();
+            let elements = element_ledger(sys, &q);
+            let nm = sys.quad_map.len();
+            let mass_in: f64 = elements.iter().map(|e| e.mass_in_kg).sum::<f64>()
+                + q.get(nm + account::MASS).copied().unwrap_or(0.0);
             let m_end = snapshot(sys, t_reached, &y)
                 .map(|s| sys.stored(&y, &s).1)
                 .unwrap_or(f64::NAN);
@@ -595,6 +623,7 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
 fn stats_add(total: &mut BdfStats, s: &BdfStats) {
     total.steps += s.steps;
     total.rejected_steps += s.rejected_steps;
+    total.newton_failures += s.newton_failures;
     total.rhs_evaluations += s.rhs_evaluations;
     total.jacobian_evaluations += s.jacobian_evaluations;
     total.factorizations += s.factorizations;

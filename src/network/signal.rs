@@ -7,7 +7,7 @@
 //! | `sine` | `offset + amplitude sin(2π (t − start)/period + phase)` inside `[start, stop)` | at start and stop |
 //! | `gain` | `gain · input + offset` | – |
 //! | `duty-cycle` | 1 while `(t − start − lag) mod P ∈ [0, d P)`, else 0; `d` is sampled from its source at the start of each of its periods and held (PHYSICS.md 6.5, V19) | breakpoints at every switch |
-//! | `pid` | `clamp(bias + k_p (e + I/T_i))`, `e = setpoint − measured`; continuous (`dI/dt = e`) or sampled every `sample_period_s`; anti-windup: `I` stops integrating while the output is clamped and `e` would drive it further | sampled: a breakpoint at every sample |
+//! | `pid` | `clamp(bias + k_p (e + I/T_i))`, `e = setpoint − measured`; continuous (`dI/dt = e + (u − u_raw)/k_p`: back-calculation anti-windup with tracking time T_i, smooth at the limits) or sampled every `sample_period_s` (conditional integration: `I` is not updated while the output is clamped and `e` would drive it further) | sampled: a breakpoint at every sample |
 //! | `threshold` | 1 once `measured` rises above `on_above`, 0 once it falls below `off_below` (hysteresis) | state events, located on the dense output |
 
 use super::port::Port;
@@ -365,9 +365,10 @@ impl Signal {
         {
             let e = setpoint.get(ctx.signals) - measure(*measured, ctx);
             let raw = bias + kp * (e + states[0] / ti_s);
-            // conditional integration (anti-windup)
-            let pushing_out = (raw >= *max && kp * e > 0.0) || (raw <= *min && kp * e < 0.0);
-            out[0] = if pushing_out { 0.0 } else { e };
+            // back-calculation anti-windup with tracking time T_t = T_i (Åström & Hägglund): a
+            // continuous right-hand side, so the integrator never chatters at the limit
+            let sat = raw.clamp(*min, *max);
+            out[0] = if *kp != 0.0 { e + (sat - raw) / kp } else { e };
         }
     }
 

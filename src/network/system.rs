@@ -407,6 +407,11 @@ pub trait Component: Send + Sync {
     }
     /// Add its flows.
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError>;
+    /// Whether it adds shaft work or heat from outside (pumps, heaters): its ledger terms get
+    /// quadratures of their own.
+    fn external_work(&self) -> bool {
+        false
+    }
     /// Names of the outputs it records (with units), in order.
     fn outputs(&self) -> Vec<String> {
         Vec::new()
@@ -469,6 +474,14 @@ pub struct System {
     scratch: std::cell::RefCell<Scratch>,
     /// Unknown names.
     pub state_names: Vec<String>,
+    n_own: Vec<usize>,
+    /// Ledger quadratures: the (element, category) pairs that can be nonzero; then one slot
+    /// per category for anything else, so the totals are always complete.
+    pub quad_map: Vec<(usize, usize)>,
+    quad_scratch: Vec<f64>,
+    n_signal_states: Vec<usize>,
+    time_only_signal: Vec<bool>,
+    phase_order: Vec<usize>,
 }
 
 #[derive(Default)]
@@ -621,10 +634,71 @@ impl System {
             frozen_time: None,
             scratch: std::cell::RefCell::new(Scratch::default()),
             state_names: names,
+            n_own: Vec::new(),
+            quad_map: Vec::new(),
+            quad_scratch: Vec::new(),
+            n_signal_states: Vec::new(),
+            time_only_signal: Vec::new(),
+            phase_order: Vec::new(),
         };
+        sys.refresh_caches();
         sys.guesses = std::cell::RefCell::new(sys.fluid_nodes.iter().map(|f| f.initial).collect());
         sys.build_pattern();
         sys
+    }
+
+    /// Recompute the per-evaluation caches (after signals change their definitions).
+    pub fn refresh_caches(&mut self) {
+        self.n_own = self.components.iter().map(|c| c.own_states().len()).collect();
+        self.n_signal_states = self.signals.iter().map(|s| s.states().len()).collect();
+        self.time_only_signal = self
+            .signals
+            .iter()
+            .map(|s| s.measured_ports().is_empty() && !s.depends_on_measure(&self.signals))
+            .collect();
+        let nc = self.components.len();
+        let mut map = Vec::new();
+        for (k, c) in self.components.iter().enumerate() {
+            let ports = c.ports();
+            let fluid_ext = ports
+                .iter()
+                .any(|p| matches!(p, Port::Fluid(i) if self.fluid_external[*i]));
+            let thermal_ext = ports
+                .iter()
+                .any(|p| matches!(p, Port::Thermal(j) if self.thermal_external[*j]))
+                || ports
+                    .iter()
+                    .any(|p| matches!(p, Port::Fluid(i) if self.fluid_external[*i]));
+            if thermal_ext || c.external_work() {
+                map.push((k, account::HEAT));
+            }
+            if c.external_work() {
+                map.push((k, account::SHAFT));
+            }
+            if fluid_ext {
+                map.push((k, account::ADVECTED));
+                map.push((k, account::MASS));
+            }
+        }
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            let e = nc + i;
+            match node.kind {
+                FluidKind::Tank(VolumeLaw::Driven) | FluidKind::Tank(VolumeLaw::GasCharged { .. }) => {
+                    map.push((e, account::BOUNDARY))
+                }
+                FluidKind::Imposed { .. } => {
+                    map.push((e, account::BOUNDARY));
+                    map.push((e, account::ADVECTED));
+                    map.push((e, account::MASS));
+                }
+                _ => {}
+            }
+        }
+        self.quad_map = map;
+        self.phase_order = (0..nc)
+            .filter(|&k| self.components[k].phase() == 1)
+            .chain((0..nc).filter(|&k| self.components[k].phase() != 1))
+            .collect();
     }
 
     fn node_states(&self, port: Port) -> Vec<usize> {
@@ -831,9 +905,9 @@ impl System {
         acc.ledger.resize(self.n_elements(), [0.0; account::COUNT]);
         // 1. time-only signals (all signals see measured ports only after node properties)
         for (k, s) in self.signals.iter().enumerate() {
-            if s.measured_ports().is_empty() && !s.depends_on_measure(&self.signals) {
+            if self.time_only_signal[k] {
                 let first = self.signal_first_state[k];
-                let st = &y[first..first + s.states().len()];
+                let st = &y[first..first + self.n_signal_states[k]];
                 signals[k] = s.value(
                     t,
                     st,
@@ -1030,14 +1104,10 @@ impl System {
         // 5. components
         let mut outputs_by: Vec<Vec<f64>> = vec![Vec::new(); self.components.len()];
         let recording = snapshot.is_some();
-        let order: Vec<usize> = (0..self.components.len())
-            .filter(|&k| self.components[k].phase() == 1)
-            .chain((0..self.components.len()).filter(|&k| self.components[k].phase() != 1))
-            .collect();
-        for &k in &order {
+        for &k in &self.phase_order {
             let c = &self.components[k];
             let first = self.component_first_state[k];
-            let nown = c.own_states().len();
+            let nown = self.n_own[k];
             let (own, rate) = (&y[first..first + nown], &mut f[first..first + nown]);
             let mut ctx = Ctx {
                 t,
@@ -1134,7 +1204,7 @@ impl System {
         // 7. signal states
         for (k, s) in self.signals.iter().enumerate() {
             let first = self.signal_first_state[k];
-            let ns = s.states().len();
+            let ns = self.n_signal_states[k];
             if ns > 0 {
                 s.rates(
                     t,
@@ -1149,10 +1219,16 @@ impl System {
             }
         }
         if let Some(q) = quad {
-            let nel = self.n_elements();
-            for e in 0..nel {
+            let nm = self.quad_map.len();
+            q.iter_mut().for_each(|x| *x = 0.0);
+            for (slot, &(e, a)) in self.quad_map.iter().enumerate() {
+                q[slot] = acc.ledger[e][a];
+                acc.ledger[e][a] = 0.0;
+            }
+            // everything not mapped (internal throughput, ...) in the per-category totals
+            for row in acc.ledger.iter() {
                 for a in 0..account::COUNT {
-                    q[e * account::COUNT + a] = acc.ledger[e][a];
+                    q[nm + a] += row[a];
                 }
             }
         }
@@ -1163,17 +1239,19 @@ impl System {
             snap.outputs = outputs_by.concat();
             snap.acc = acc.clone();
             // component checks
+            let mut dummy = Vec::new();
+            let mut acc2 = Accumulators {
+                mass: vec![0.0; nf],
+                energy: vec![0.0; nf],
+                heat: vec![0.0; nt],
+                throughflow: vec![0.0; nf],
+                ledger: vec![[0.0; account::COUNT]; self.n_elements()],
+            };
             for (k, c) in self.components.iter().enumerate() {
                 let first = self.component_first_state[k];
-                let nown = c.own_states().len();
-                let mut dummy = vec![0.0; nown];
-                let mut acc2 = Accumulators {
-                    mass: vec![0.0; nf],
-                    energy: vec![0.0; nf],
-                    heat: vec![0.0; nt],
-                    throughflow: vec![0.0; nf],
-                    ledger: vec![[0.0; account::COUNT]; self.n_elements()],
-                };
+                let nown = self.n_own[k];
+                dummy.clear();
+                dummy.resize(nown, 0.0);
                 let ctx = Ctx {
                     t,
                     fluid,
@@ -1205,6 +1283,20 @@ impl System {
             }
         }
         Ok(())
+    }
+
+    /// Whether any lump's last evaluated pressure is below the vapour pressure (a cheap test after
+    /// every step; the caller confirms with a full snapshot, which names the lump).
+    pub fn pressure_alarm(&self, y: &[f64]) -> bool {
+        let guesses = self.guesses.borrow();
+        self.fluid_nodes.iter().enumerate().any(|(i, node)| {
+            let p = match node.kind {
+                FluidKind::Tank(_) => guesses[i].0,
+                FluidKind::Junction => y[node.first_state],
+                _ => return false,
+            };
+            p < self.props.vapour_pressure(guesses[i].1)
+        })
     }
 
     /// Stored energy (J) and mass (kg) of the system at `y` (given the snapshot's fluid states):
@@ -1345,7 +1437,7 @@ impl OdeSystem for System {
         self.n
     }
     fn n_quadrature(&self) -> usize {
-        self.n_elements() * account::COUNT
+        self.quad_map.len() + account::COUNT
     }
     fn mass(&self) -> &[f64] {
         &self.mass
@@ -1383,7 +1475,10 @@ impl OdeSystem for System {
         self.evaluate(t, y, f, None, None)
     }
     fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError> {
-        let mut f = vec![0.0; self.n];
-        self.evaluate(t, y, &mut f, Some(g), None)
+        let mut f = std::mem::take(&mut self.quad_scratch);
+        f.resize(self.n, 0.0);
+        let r = self.evaluate(t, y, &mut f, Some(g), None);
+        self.quad_scratch = f;
+        r
     }
 }

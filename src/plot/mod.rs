@@ -230,3 +230,99 @@ where
         .draw()
         .map_err(|e| e.to_string())
 }
+
+/// A tornado chart: one horizontal bar per parameter from its low-value change to its
+/// high-value change of an output (largest first). Writes `<base>.png` and `<base>.svg`.
+pub fn tornado(base: &Path, title: &str, bars: &[(String, f64, f64)]) -> Result<Vec<PathBuf>, PlotError> {
+    ensure_font();
+    if let Some(d) = base.parent() {
+        std::fs::create_dir_all(d).map_err(|e| PlotError {
+            file: base.into(),
+            message: e.to_string(),
+        })?;
+    }
+    let png = base.with_extension("png");
+    let svg = base.with_extension("svg");
+    let tmp_png = base.with_extension("tmp.png");
+    let tmp_svg = base.with_extension("tmp.svg");
+    let height = (120 + 50 * bars.len()) as u32;
+    {
+        let root = BitMapBackend::new(&tmp_png, (1000, height)).into_drawing_area();
+        draw_tornado(root, title, bars).map_err(|e| PlotError {
+            file: png.clone(),
+            message: e,
+        })?;
+    }
+    {
+        let root = SVGBackend::new(&tmp_svg, (1000, height)).into_drawing_area();
+        draw_tornado(root, title, bars).map_err(|e| PlotError {
+            file: svg.clone(),
+            message: e,
+        })?;
+    }
+    for (t, f) in [(&tmp_png, &png), (&tmp_svg, &svg)] {
+        std::fs::rename(t, f).map_err(|e| PlotError {
+            file: f.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    Ok(vec![png, svg])
+}
+
+fn draw_tornado<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    title: &str,
+    bars: &[(String, f64, f64)],
+) -> Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE).map_err(|e| e.to_string())?;
+    let m = bars
+        .iter()
+        .flat_map(|b| [b.1.abs(), b.2.abs()])
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max)
+        .max(1e-300)
+        * 1.1;
+    let n = bars.len().max(1) as f64;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 22))
+        .margin(14)
+        .x_label_area_size(40)
+        .y_label_area_size(260)
+        .build_cartesian_2d(-m..m, 0.0..n)
+        .map_err(|e| e.to_string())?;
+    let labels: Vec<String> = bars.iter().map(|b| b.0.clone()).collect();
+    chart
+        .configure_mesh()
+        .disable_y_mesh()
+        .y_labels(bars.len().max(1))
+        .y_label_formatter(&|y| {
+            let k = (n - y - 0.5).round();
+            if k >= 0.0 && (k as usize) < labels.len() && (y - y.floor() - 0.5).abs() < 0.25 {
+                labels[k as usize].clone()
+            } else {
+                String::new()
+            }
+        })
+        .x_desc("change of the output from nominal")
+        .label_style(("sans-serif", 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, (_, lo, hi)) in bars.iter().enumerate() {
+        let y = n - i as f64;
+        for (v, c) in [(*lo, COLORS[0]), (*hi, COLORS[1])] {
+            if v.is_finite() {
+                chart
+                    .draw_series(std::iter::once(Rectangle::new(
+                        [(0.0, y - 0.8), (v, y - 0.2)],
+                        c.filled(),
+                    )))
+                    .map_err(|e| e.to_string())?;
+            }
+        }
+    }
+    root.present().map_err(|e| e.to_string())?;
+    Ok(())
+}

@@ -27,6 +27,9 @@ impl Component for Heater {
     fn signals(&self) -> Vec<usize> {
         super::signal_list(&[self.power_w])
     }
+    fn external_work(&self) -> bool {
+        true
+    }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let p = super::value(self.power_w, ctx.signals);
         ctx.external_heat(self.port, p);

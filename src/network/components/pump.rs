@@ -125,6 +125,9 @@ impl Component for Pump {
     fn signals(&self) -> Vec<usize> {
         super::signal_list(&[self.speed_rad_per_s, self.displacement_fraction])
     }
+    fn external_work(&self) -> bool {
+        true
+    }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let w = super::value(self.speed_rad_per_s, ctx.signals);
         let x = super::value(self.displacement_fraction, ctx.signals);

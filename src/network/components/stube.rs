@@ -53,6 +53,11 @@ impl TubeGeometry {
 
     /// The mass flow with loss `dp` (safeguarded Newton on the monotone loss curve).
     pub fn flow(&self, dp: f64, rho: f64, mu: f64) -> f64 {
+        self.flow_from(dp, rho, mu, None)
+    }
+
+    /// [`TubeGeometry::flow`] starting Newton from a guess (the last solution).
+    pub fn flow_from(&self, dp: f64, rho: f64, mu: f64, guess: Option<f64>) -> f64 {
         if dp == 0.0 {
             return 0.0;
         }
@@ -65,7 +70,10 @@ impl TubeGeometry {
             hi = hi.min((2.0 * rho * self.area_m2 * self.area_m2 * target / self.k_factor).sqrt());
         }
         let mut lo = 0.0;
-        let mut m = hi;
+        let mut m = match guess {
+            Some(g) if g * s > 0.0 && g.abs() < hi => g.abs(),
+            _ => hi,
+        };
         for _ in 0..100 {
             let r = self.loss(m, rho, mu) - target;
             if r > 0.0 {
@@ -99,7 +107,7 @@ pub fn upstream_properties(ctx: &Ctx, a: usize, b: usize, dp: f64) -> Result<(Fl
 }
 
 /// A quasi-steady tube.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub struct Stube {
     /// Name.
     pub name: String,
@@ -111,6 +119,8 @@ pub struct Stube {
     pub geometry: TubeGeometry,
     /// Head HC (Pa), e.g. a hydrostatic head.
     pub head_pa: Source,
+    /// The last flow (warm start of the flow solve; bits of an f64).
+    pub last_flow: std::sync::atomic::AtomicU64,
 }
 
 impl Component for Stube {
@@ -126,7 +136,10 @@ impl Component for Stube {
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let dp = ctx.fluid[self.a].p - ctx.fluid[self.b].p + super::value(self.head_pa, ctx.signals);
         let (up, mu) = upstream_properties(ctx, self.a, self.b, dp)?;
-        let mdot = self.geometry.flow(dp, up.rho, mu);
+        use std::sync::atomic::Ordering::Relaxed;
+        let guess = f64::from_bits(self.last_flow.load(Relaxed));
+        let mdot = self.geometry.flow_from(dp, up.rho, mu, Some(guess));
+        self.last_flow.store(mdot.to_bits(), Relaxed);
         ctx.flow(self.a, self.b, mdot);
         ctx.output(&[mdot, mdot / up.rho, dp]);
         Ok(())

@@ -1,0 +1,474 @@
+//! Parameter studies (`lumpkit sweep STUDY.toml`): variations of any numeric field of a circuit
+//! (`"<lump|node|component|signal name>.<field>"`, or `simulation.<field>` / `circuit.<field>`),
+//! run in parallel over the cores, written as one table with the chosen outputs and, for
+//! one-at-a-time studies, a tornado plot.
+//!
+//! ```toml
+//! [study]
+//! circuit = "closed_loop.toml"       # relative to the study file
+//! method = "one-at-a-time"           # grid | one-at-a-time | monte-carlo
+//! outputs = ["high.temperature_k:max", "low.temperature_k:final"]   # column:min|max|final|mean
+//! samples = 64                       # monte-carlo
+//! seed = 1                           # monte-carlo
+//!
+//! [[parameter]]
+//! name = "pump.hydromechanical_efficiency"
+//! nominal = 0.9
+//! low = 0.8
+//! high = 0.95
+//! values = [0.8, 0.9, 0.95]          # grid (default: [low, nominal, high])
+//! ```
+//!
+//! Monte Carlo draws each parameter uniformly in [low, high] from a seeded generator
+//! (SplitMix64), so a study is reproducible.
+
+use super::circuit::{self, CircuitError};
+use super::run::{run, RunResult};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+/// How the runs are chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// Every combination of the parameters' `values`.
+    Grid,
+    /// The nominal run, then each parameter at its low and high with the others nominal.
+    OneAtATime,
+    /// `samples` draws, each parameter uniform in [low, high].
+    MonteCarlo,
+}
+
+/// One varied parameter.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Parameter {
+    /// Override key `name.field`.
+    pub name: String,
+    /// Nominal value.
+    pub nominal: f64,
+    /// Low value.
+    pub low: f64,
+    /// High value.
+    pub high: f64,
+    /// Grid values.
+    pub values: Vec<f64>,
+}
+
+/// An output of a study: a column and a statistic.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputSpec {
+    /// Column name.
+    pub column: String,
+    /// min | max | final | mean.
+    pub stat: String,
+}
+
+impl OutputSpec {
+    /// The label `column:stat`.
+    pub fn label(&self) -> String {
+        format!("{}:{}", self.column, self.stat)
+    }
+
+    fn value(&self, r: &RunResult) -> f64 {
+        let Some(v) = r.series(&self.column) else {
+            return f64::NAN;
+        };
+        match self.stat.as_str() {
+            "min" => v.iter().cloned().fold(f64::INFINITY, f64::min),
+            "max" => v.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            "final" => v.last().copied().unwrap_or(f64::NAN),
+            _ => v.iter().sum::<f64>() / v.len().max(1) as f64,
+        }
+    }
+}
+
+/// A study.
+#[derive(Debug, Clone)]
+pub struct Study {
+    /// The study file.
+    pub file: PathBuf,
+    /// The circuit file.
+    pub circuit: PathBuf,
+    /// Method.
+    pub method: Method,
+    /// Parameters.
+    pub parameters: Vec<Parameter>,
+    /// Outputs.
+    pub outputs: Vec<OutputSpec>,
+    /// Monte-Carlo samples.
+    pub samples: usize,
+    /// Seed.
+    pub seed: u64,
+    /// Threads (default: the machine's parallelism).
+    pub threads: usize,
+}
+
+/// One run of a study.
+#[derive(Debug, Clone)]
+pub struct StudyRun {
+    /// Parameter values.
+    pub values: Vec<f64>,
+    /// Output values.
+    pub outputs: Vec<f64>,
+    /// Energy residual.
+    pub energy_residual_relative: f64,
+    /// Wall time (s).
+    pub wall_time_s: f64,
+    /// The failure, if any.
+    pub error: Option<String>,
+}
+
+fn err(file: &Path, place: &str, message: impl Into<String>) -> CircuitError {
+    CircuitError::Field {
+        file: file.into(),
+        place: place.into(),
+        message: message.into(),
+    }
+}
+
+/// Read a study file; every field is checked, and every parameter is tried on the circuit.
+pub fn load(path: &Path) -> Result<Study, CircuitError> {
+    let text = std::fs::read_to_string(path).map_err(|e| CircuitError::Io {
+        file: path.into(),
+        source: e,
+    })?;
+    let root: toml::Table = toml::from_str(&text).map_err(|e| CircuitError::Parse {
+        file: path.into(),
+        message: e.to_string(),
+    })?;
+    let study = root
+        .get("study")
+        .and_then(|v| v.as_table())
+        .ok_or_else(|| err(path, "study", "missing [study] table"))?;
+    for k in study.keys() {
+        if !["circuit", "method", "outputs", "samples", "seed", "threads"].contains(&k.as_str()) {
+            return Err(err(path, &format!("study.{k}"), "unknown field"));
+        }
+    }
+    let circuit_rel = study
+        .get("circuit")
+        .and_then(|v| v.as_str())
+        .ok_or_else(|| err(path, "study.circuit", "missing"))?;
+    let circuit_path = path.parent().unwrap_or(Path::new(".")).join(circuit_rel);
+    let method = match study.get("method").and_then(|v| v.as_str()) {
+        Some("grid") => Method::Grid,
+        Some("one-at-a-time") | None => Method::OneAtATime,
+        Some("monte-carlo") => Method::MonteCarlo,
+        Some(o) => {
+            return Err(err(
+                path,
+                "study.method",
+                format!("'{o}' (known: grid, one-at-a-time, monte-carlo)"),
+            ))
+        }
+    };
+    let outputs = match study.get("outputs") {
+        Some(toml::Value::Array(a)) => a
+            .iter()
+            .map(|v| {
+                let s = v
+                    .as_str()
+                    .ok_or_else(|| err(path, "study.outputs", "entries are strings 'column:stat'"))?;
+                let (c, st) = s.rsplit_once(':').unwrap_or((s, "final"));
+                if !["min", "max", "final", "mean"].contains(&st) {
+                    return Err(err(
+                        path,
+                        "study.outputs",
+                        format!("'{s}': the statistic is min, max, final or mean"),
+                    ));
+                }
+                Ok(OutputSpec {
+                    column: c.to_string(),
+                    stat: st.to_string(),
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?,
+        _ => return Err(err(path, "study.outputs", "missing: a list of 'column:stat'")),
+    };
+    let num = |v: &toml::Value| v.as_float().or_else(|| v.as_integer().map(|i| i as f64));
+    let samples = study
+        .get("samples")
+        .and_then(|v| v.as_integer())
+        .unwrap_or(32)
+        .max(1) as usize;
+    let seed = study.get("seed").and_then(|v| v.as_integer()).unwrap_or(1) as u64;
+    let threads = study
+        .get("threads")
+        .and_then(|v| v.as_integer())
+        .map(|t| t.max(1) as usize)
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    let mut parameters = Vec::new();
+    if let Some(toml::Value::Array(a)) = root.get("parameter") {
+        for (i, v) in a.iter().enumerate() {
+            let t = v
+                .as_table()
+                .ok_or_else(|| err(path, &format!("parameter[{i}]"), "expected a table"))?;
+            let name = t
+                .get("name")
+                .and_then(|v| v.as_str())
+                .ok_or_else(|| err(path, &format!("parameter[{i}].name"), "missing"))?
+                .to_string();
+            let place = format!("parameter '{name}'");
+            for k in t.keys() {
+                if !["name", "nominal", "low", "high", "values"].contains(&k.as_str()) {
+                    return Err(err(path, &format!("{place}.{k}"), "unknown field"));
+                }
+            }
+            let get = |k: &str| t.get(k).and_then(num);
+            let values: Vec<f64> = match t.get("values") {
+                Some(toml::Value::Array(a)) => a.iter().filter_map(num).collect(),
+                _ => Vec::new(),
+            };
+            let nominal = get("nominal").ok_or_else(|| err(path, &format!("{place}.nominal"), "missing"))?;
+            let low = get("low").unwrap_or(nominal);
+            let high = get("high").unwrap_or(nominal);
+            if !(low <= nominal && nominal <= high) {
+                return Err(err(
+                    path,
+                    &place,
+                    format!("need low <= nominal <= high, got {low}, {nominal}, {high}"),
+                ));
+            }
+            if method == Method::Grid && values.is_empty() && low == high {
+                return Err(err(
+                    path,
+                    &format!("{place}.values"),
+                    "a grid needs values (or low and high)",
+                ));
+            }
+            let values = if values.is_empty() {
+                vec![low, nominal, high]
+            } else {
+                values
+            };
+            parameters.push(Parameter {
+                name,
+                nominal,
+                low,
+                high,
+                values,
+            });
+        }
+    }
+    if parameters.is_empty() {
+        return Err(err(path, "parameter", "no [[parameter]] to vary"));
+    }
+    // try the nominal circuit with every parameter set, so a bad key fails before any run
+    let text = std::fs::read_to_string(&circuit_path).map_err(|e| CircuitError::Io {
+        file: circuit_path.clone(),
+        source: e,
+    })?;
+    let nominal: BTreeMap<String, f64> = parameters.iter().map(|p| (p.name.clone(), p.nominal)).collect();
+    let c = circuit::parse(&text, &circuit_path, &nominal)?;
+    let cols = super::run::columns(&c.system);
+    for o in &outputs {
+        if !cols.contains(&o.column) {
+            return Err(err(
+                path,
+                "study.outputs",
+                format!("the circuit has no output '{}'", o.column),
+            ));
+        }
+    }
+    Ok(Study {
+        file: path.into(),
+        circuit: circuit_path,
+        method,
+        parameters,
+        outputs,
+        samples,
+        seed,
+        threads,
+    })
+}
+
+/// SplitMix64 uniform in [0, 1).
+fn uniform(state: &mut u64) -> f64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 53) as f64
+}
+
+/// The parameter sets of a study, in run order.
+pub fn design(study: &Study) -> Vec<Vec<f64>> {
+    let nominal: Vec<f64> = study.parameters.iter().map(|p| p.nominal).collect();
+    match study.method {
+        Method::Grid => {
+            let mut sets = vec![Vec::new()];
+            for p in &study.parameters {
+                let mut next = Vec::new();
+                for s in &sets {
+                    for v in &p.values {
+                        let mut t = s.clone();
+                        t.push(*v);
+                        next.push(t);
+                    }
+                }
+                sets = next;
+            }
+            sets
+        }
+        Method::OneAtATime => {
+            let mut sets = vec![nominal.clone()];
+            for (k, p) in study.parameters.iter().enumerate() {
+                for v in [p.low, p.high] {
+                    let mut s = nominal.clone();
+                    s[k] = v;
+                    sets.push(s);
+                }
+            }
+            sets
+        }
+        Method::MonteCarlo => {
+            let mut state = study.seed;
+            (0..study.samples)
+                .map(|_| {
+                    study
+                        .parameters
+                        .iter()
+                        .map(|p| p.low + (p.high - p.low) * uniform(&mut state))
+                        .collect()
+                })
+                .collect()
+        }
+    }
+}
+
+/// Run every parameter set on `threads` threads. A failed run is recorded, not fatal.
+pub fn run_study(
+    study: &Study,
+    mut progress: impl FnMut(usize, usize) + Send,
+) -> Result<Vec<StudyRun>, CircuitError> {
+    let text = std::fs::read_to_string(&study.circuit).map_err(|e| CircuitError::Io {
+        file: study.circuit.clone(),
+        source: e,
+    })?;
+    let sets = design(study);
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<StudyRun>>> = Mutex::new(vec![None; sets.len()]);
+    let done = AtomicUsize::new(0);
+    let progress = Mutex::new(&mut progress);
+    std::thread::scope(|scope| {
+        for _ in 0..study.threads.min(sets.len()).max(1) {
+            scope.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                if i >= sets.len() {
+                    break;
+                }
+                let overrides: BTreeMap<String, f64> = study
+                    .parameters
+                    .iter()
+                    .zip(&sets[i])
+                    .map(|(p, v)| (p.name.clone(), *v))
+                    .collect();
+                let r = match circuit::parse(&text, &study.circuit, &overrides) {
+                    Err(e) => StudyRun {
+                        values: sets[i].clone(),
+                        outputs: vec![f64::NAN; study.outputs.len()],
+                        energy_residual_relative: f64::NAN,
+                        wall_time_s: 0.0,
+                        error: Some(e.to_string()),
+                    },
+                    Ok(mut c) => {
+                        let res = run(&mut c.system, &c.run, |_| {});
+                        StudyRun {
+                            values: sets[i].clone(),
+                            outputs: study.outputs.iter().map(|o| o.value(&res)).collect(),
+                            energy_residual_relative: res.ledger.energy_residual_relative,
+                            wall_time_s: res.wall_time_s,
+                            error: res.error.map(|e| e.to_string()),
+                        }
+                    }
+                };
+                if let Ok(mut g) = results.lock() {
+                    g[i] = Some(r);
+                }
+                let d = done.fetch_add(1, Ordering::Relaxed) + 1;
+                if let Ok(mut p) = progress.lock() {
+                    (*p)(d, sets.len());
+                }
+            });
+        }
+    });
+    Ok(results
+        .into_inner()
+        .unwrap_or_default()
+        .into_iter()
+        .flatten()
+        .collect())
+}
+
+/// Write `sweep.csv`, `sweep.json` and (one-at-a-time) `tornado.png`/`.svg` into `out`.
+pub fn write(out: &Path, study: &Study, runs: &[StudyRun]) -> Result<Vec<PathBuf>, String> {
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let mut files = Vec::new();
+    let csv = out.join("sweep.csv");
+    let mut text = String::from("run");
+    for p in &study.parameters {
+        text += &format!(",{}", p.name);
+    }
+    for o in &study.outputs {
+        text += &format!(",{}", o.label());
+    }
+    text += ",energy_residual_relative,wall_time_s,error\n";
+    for (i, r) in runs.iter().enumerate() {
+        text += &i.to_string();
+        for v in r.values.iter().chain(&r.outputs) {
+            text += &format!(",{v:.10e}");
+        }
+        text += &format!(
+            ",{:.3e},{:.4},{}\n",
+            r.energy_residual_relative,
+            r.wall_time_s,
+            r.error.as_deref().unwrap_or("").replace([',', '\n'], ";")
+        );
+    }
+    crate::io::write_string_atomic(&csv, &text).map_err(|e| format!("{}: {e}", csv.display()))?;
+    files.push(csv);
+    let mut sensitivities = Vec::new();
+    if study.method == Method::OneAtATime && !runs.is_empty() {
+        for (oi, o) in study.outputs.iter().enumerate() {
+            let base = runs[0].outputs[oi];
+            let mut bars = Vec::new();
+            for (k, p) in study.parameters.iter().enumerate() {
+                let lo = runs.get(1 + 2 * k).map_or(f64::NAN, |r| r.outputs[oi] - base);
+                let hi = runs.get(2 + 2 * k).map_or(f64::NAN, |r| r.outputs[oi] - base);
+                bars.push((p.name.clone(), lo, hi));
+            }
+            bars.sort_by(|a, b| (b.1.abs().max(b.2.abs())).total_cmp(&a.1.abs().max(a.2.abs())));
+            sensitivities.push(serde_json::json!({
+                "output": o.label(),
+                "nominal": base,
+                "ranking": bars.iter().map(|(n, l, h)| serde_json::json!({"parameter": n, "low_delta": l, "high_delta": h})).collect::<Vec<_>>(),
+            }));
+            let name = format!("tornado_{}", oi);
+            let written = crate::plot::tornado(
+                &out.join(name),
+                &format!("{} (nominal {base:.4})", o.label()),
+                &bars,
+            )
+            .map_err(|e| e.to_string())?;
+            files.extend(written);
+        }
+    }
+    let json = out.join("sweep.json");
+    let body = serde_json::json!({
+        "study": study.file.display().to_string(),
+        "circuit": study.circuit.display().to_string(),
+        "runs": runs.len(),
+        "failed": runs.iter().filter(|r| r.error.is_some()).count(),
+        "worst_energy_residual_relative": runs.iter().map(|r| r.energy_residual_relative).fold(0.0, f64::max),
+        "sensitivities": sensitivities,
+    });
+    crate::io::write_string_atomic(
+        &json,
+        &serde_json::to_string_pretty(&body).map_err(|e| e.to_string())?,
+    )
+    .map_err(|e| format!("{}: {e}", json.display()))?;
+    files.push(json);
+    Ok(files)
+}
