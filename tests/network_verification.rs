@@ -716,3 +716,104 @@ fn failures_report_time_component_and_state_and_keep_results() {
     assert!(e.time_s > 0.0 && e.time_s < 1.0, "{e}");
     assert!(!r.rows.is_empty());
 }
+
+#[test]
+fn effective_mass_from_the_actuator_lump_file_lags_a_ramp_exactly() {
+    // The static effective mass of fits/actuator.lump.toml (C, UA from `lumpkit reduce`) tied to
+    // oil whose temperature ramps at r: C dT/dt = UA (T_f − T) gives the lag
+    // r τ (1 − e^{−t/τ}), τ = C/UA, whose limit r τ is the file's asymptotic_lag_k for the
+    // 60 → 250 °F in 480 s ramp. The moving state's extra mass stays put while `moving` is 0.
+    let lf = lumpkit::lumpfile::LumpFile::read(Path::new("fits/actuator.lump.toml")).unwrap();
+    let st = lf.effective_mass.iter().find(|e| e.state == "static").unwrap();
+    let (c, ua) = (st.capacitance_j_per_k, st.conductance_w_per_k);
+    let r = (394.2611 - 288.7056) / 480.0;
+    let text = format!(
+        r#"
+[circuit]
+fluid = "mil-prf-83282"
+[simulation]
+until_s = 2000.0
+output_interval_s = 100.0
+rtol = 1e-9
+atol_temperature_k = 1e-8
+[[signal]]
+name = "oil_t"
+type = "table"
+time_s = [0.0, 4000.0]
+values = [288.7056, {}]
+[[signal]]
+name = "moving"
+type = "constant"
+value = 0.0
+[[lump]]
+name = "oil"
+type = "plenum"
+pressure_pa = 1e6
+temperature_k = "oil_t"
+[[component]]
+name = "act"
+type = "effective-mass"
+file = "../../fits/actuator.lump.toml"
+lump = "oil"
+temperature_k = 288.7056
+moving_state = "moving"
+moving = "moving"
+"#,
+        288.7056 + r * 4000.0
+    );
+    let mut circ = circuit::parse(&text, Path::new("examples/network/x.toml"), &BTreeMap::new()).unwrap();
+    let res = run(&mut circ.system, &circ.run, |_| {});
+    assert!(res.error.is_none());
+    let tau = c / ua;
+    for t in [500.0, 1000.0, 2000.0] {
+        let lag = 288.7056 + r * t - at(&res, "act.static.temperature_k", t);
+        let exact = r * tau * (1.0 - (-t / tau).exp());
+        assert!((lag - exact).abs() < 1e-5, "t = {t}: lag {lag} vs {exact}");
+    }
+    assert!(
+        (r * tau / st.asymptotic_lag_k - 1.0).abs() < 1e-3,
+        "{} vs {}",
+        r * tau,
+        st.asymptotic_lag_k
+    );
+    assert_eq!(last(&res, "act.moving.temperature_k"), 288.7056);
+}
+
+#[test]
+fn lump_file_component_conserves_energy_and_reaches_its_steady_state() {
+    // examples/network/manifold_soak.toml: the reduced manifold between hot passages and a cold
+    // cone. The ledger closes, and the oil in each passage ends between the cone and supply
+    // temperatures.
+    let text = std::fs::read_to_string("examples/network/manifold_soak.toml").unwrap();
+    let mut c = circuit::parse(
+        &text,
+        Path::new("examples/network/manifold_soak.toml"),
+        &BTreeMap::new(),
+    )
+    .unwrap();
+    let r = run(&mut c.system, &c.run, |_| {});
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert!(
+        r.ledger.energy_residual_relative < 1e-6,
+        "{}",
+        r.ledger.energy_residual_relative
+    );
+    for p in ["p1_3", "p4_7", "p8_9", "p10_15"] {
+        let t = last(&r, &format!("{p}.temperature_k"));
+        assert!(t > 300.0 && t < 320.0, "{p}: {t}");
+    }
+    // a terminal left unconnected is a dangling port
+    let bad = text.replace(", exterior = \"cone\"", "");
+    let e = circuit::parse(
+        &bad,
+        Path::new("examples/network/manifold_soak.toml"),
+        &BTreeMap::new(),
+    )
+    .err()
+    .unwrap()
+    .to_string();
+    assert!(
+        e.contains("terminal 'exterior'") && e.contains("not connected"),
+        "{e}"
+    );
+}

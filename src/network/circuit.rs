@@ -405,7 +405,227 @@ pub const COMPONENT_TYPES: &[&str] = &[
     "pump",
     "cylinder",
     "cooler",
+    "lump-file",
+    "effective-mass",
 ];
+
+/// Expansion of a `lump-file` or `effective-mass` component into thermal nodes, conductors and
+/// ties (a multi-node component enters a circuit by reference to its file).
+struct LumpFileExpansion<'a> {
+    names: &'a mut Names,
+    thermal_nodes: &'a mut Vec<ThermalNode>,
+    signals: &'a mut Vec<Signal>,
+    base: &'a Path,
+}
+
+impl LumpFileExpansion<'_> {
+    fn add_node(&mut self, f: &Fields, name: String, c: f64, t0: f64) -> Result<usize, CircuitError> {
+        if self.names.nodes.contains_key(&name) || self.names.lumps.contains_key(&name) {
+            return Err(f.err("", format!("the node '{name}' it creates already exists")));
+        }
+        if !(c > 0.0) {
+            return Err(f.err("file", format!("node '{name}': capacitance {c} J/K must be > 0")));
+        }
+        self.thermal_nodes.push(ThermalNode {
+            name: name.clone(),
+            kind: ThermalKind::Diffusion(Capacitance::constant(c)),
+            initial_k: t0,
+            first_state: 0,
+        });
+        let j = self.thermal_nodes.len() - 1;
+        self.names.nodes.insert(name, j);
+        Ok(j)
+    }
+
+    fn expand(
+        &mut self,
+        f: &mut Fields,
+        name: &str,
+        ty: &str,
+    ) -> Result<Vec<Box<dyn Component>>, CircuitError> {
+        let rel = f.req_string("file")?;
+        let path = self.base.join(&rel);
+        let lf = crate::lumpfile::LumpFile::read(&path).map_err(|e| f.err("file", e.to_string()))?;
+        let t0 = f.positive("temperature_k", Dimension::TEMPERATURE)?;
+        let mut out: Vec<Box<dyn Component>> = Vec::new();
+        if ty == "effective-mass" {
+            // PHYSICS.md 6.4 item 4: the static mass always tied to the lump; the extra mass of
+            // the moving state tied only while `moving` (0…1) is on, so it keeps its own
+            // temperature (and energy) while the actuator is still.
+            let lump = f.lump("lump", self.names)?;
+            let state_s = f.string("static_state")?.unwrap_or_else(|| "static".into());
+            let find = |st: &str, f: &Fields| {
+                lf.effective_mass
+                    .iter()
+                    .find(|e| e.state == st)
+                    .cloned()
+                    .ok_or_else(|| {
+                        f.err(
+                            "file",
+                            format!(
+                                "{}: no effective_mass state '{st}' (has: {})",
+                                path.display(),
+                                lf.effective_mass
+                                    .iter()
+                                    .map(|e| e.state.clone())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
+                            ),
+                        )
+                    })
+            };
+            let st = find(&state_s, f)?;
+            let j = self.add_node(f, format!("{name}.{}", st.state), st.capacitance_j_per_k, t0)?;
+            out.push(Box::new(Tie {
+                name: format!("{name}.{}.tie", st.state),
+                lump,
+                node: j,
+                law: TieLaw::Fixed(Source::Value(st.conductance_w_per_k)),
+            }));
+            if let Some(mv) = f.string("moving_state")? {
+                let m = find(&mv, f)?;
+                let switch = f.signal("moving", self.names)?;
+                let dc = m.capacitance_j_per_k - st.capacitance_j_per_k;
+                let dua = m.conductance_w_per_k - st.conductance_w_per_k;
+                if !(dc > 0.0 && dua > 0.0) {
+                    return Err(f.err(
+                        "moving_state",
+                        format!("state '{mv}' must have more capacitance and conductance than '{}' (ΔC = {dc} J/K, ΔUA = {dua} W/K)", st.state),
+                    ));
+                }
+                let k = self.add_node(f, format!("{name}.{}", m.state), dc, t0)?;
+                self.signals.push(Signal {
+                    name: format!("{name}.{}.ua", m.state),
+                    kind: SignalKind::Gain {
+                        input: switch,
+                        gain: dua,
+                        offset: 0.0,
+                    },
+                });
+                let sig = self.signals.len() - 1;
+                self.names.signals.insert(format!("{name}.{}.ua", m.state), sig);
+                out.push(Box::new(Tie {
+                    name: format!("{name}.{}.tie", m.state),
+                    lump,
+                    node: k,
+                    law: TieLaw::Fixed(Source::Signal(sig)),
+                }));
+            }
+            return Ok(out);
+        }
+        // lump-file: every node, link and tie of the reduced network
+        let terminals = match f.raw("terminals") {
+            Some(toml::Value::Table(t)) => t.clone(),
+            _ => return Err(f.err("terminals", "missing: a table terminal = \"lump or node\"")),
+        };
+        let correlations = match f.raw("correlation") {
+            Some(toml::Value::Table(t)) => t.clone(),
+            None => toml::Table::new(),
+            Some(_) => {
+                return Err(f.err(
+                    "correlation",
+                    "expected a table of terminal = { diameter_m, length_m, flow_area_m2 }",
+                ))
+            }
+        };
+        let file_terminals: BTreeSet<String> = lf.ties.iter().map(|t| t.terminal.clone()).collect();
+        for t in terminals.keys() {
+            if !file_terminals.contains(t) {
+                return Err(f.err(
+                    &format!("terminals.{t}"),
+                    format!(
+                        "{} has no terminal '{t}' (has: {})",
+                        path.display(),
+                        file_terminals.iter().cloned().collect::<Vec<_>>().join(", ")
+                    ),
+                ));
+            }
+        }
+        for t in &file_terminals {
+            if !terminals.contains_key(t) {
+                return Err(f.err(
+                    "terminals",
+                    format!(
+                        "dangling port: terminal '{t}' of {} is not connected",
+                        path.display()
+                    ),
+                ));
+            }
+        }
+        let mut index = HashMap::new();
+        for node in &lf.nodes {
+            let j = self.add_node(f, format!("{name}.{}", node.name), node.capacitance_j_per_k, t0)?;
+            index.insert(node.name.clone(), j);
+        }
+        for (k, l) in lf.links.iter().enumerate() {
+            out.push(Box::new(Conductor {
+                name: format!("{name}.link{k}"),
+                a: Port::Thermal(index[&l.a]),
+                b: Port::Thermal(index[&l.b]),
+                conductance_w_per_k: Source::Value(l.conductance_w_per_k),
+            }));
+        }
+        for (k, tie) in lf.ties.iter().enumerate() {
+            let target = terminals[&tie.terminal].as_str().ok_or_else(|| {
+                f.err(
+                    &format!("terminals.{}", tie.terminal),
+                    "expected a lump or node name",
+                )
+            })?;
+            let node = index[&tie.node];
+            let cname = format!("{name}.tie{k}.{}", tie.terminal);
+            if let Some(&i) = self.names.lumps.get(target) {
+                // the file's film, or a correlation instead of it (never both)
+                let law = match correlations.get(&tie.terminal).and_then(|v| v.as_table()) {
+                    None => TieLaw::Fixed(Source::Value(tie.conductance_w_per_k)),
+                    Some(c) => {
+                        let g = |key: &str| {
+                            c.get(key)
+                                .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+                        };
+                        let d = g("diameter_m").ok_or_else(|| {
+                            f.err(&format!("correlation.{}.diameter_m", tie.terminal), "missing")
+                        })?;
+                        let l = g("length_m").ok_or_else(|| {
+                            f.err(&format!("correlation.{}.length_m", tie.terminal), "missing")
+                        })?;
+                        if !(d > 0.0 && l > 0.0) {
+                            return Err(f.err(
+                                &format!("correlation.{}", tie.terminal),
+                                format!("diameter and length must be > 0, got {d}, {l}"),
+                            ));
+                        }
+                        TieLaw::Duct {
+                            diameter_m: d,
+                            length_m: l,
+                            flow_area_m2: g("flow_area_m2").unwrap_or(std::f64::consts::PI * d * d / 4.0),
+                            wetted_area_m2: tie.area_m2,
+                        }
+                    }
+                };
+                out.push(Box::new(Tie {
+                    name: cname,
+                    lump: i,
+                    node,
+                    law,
+                }));
+            } else if let Some(&j) = self.names.nodes.get(target) {
+                out.push(Box::new(Conductor {
+                    name: cname,
+                    a: Port::Thermal(node),
+                    b: Port::Thermal(j),
+                    conductance_w_per_k: Source::Value(tie.conductance_w_per_k),
+                }));
+            } else {
+                return Err(f.err(
+                    &format!("terminals.{}", tie.terminal),
+                    format!("dangling port: no lump or node '{target}'"),
+                ));
+            }
+        }
+        Ok(out)
+    }
+}
 
 /// Read and validate a circuit file.
 pub fn load(path: &Path) -> Result<Circuit, CircuitError> {
@@ -748,46 +968,58 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
         let (n, ty) = name_type(t, "component", i, file)?;
         unique(&n, &format!("component '{n}'"))?;
         let mut f = Fields::new(file, format!("component '{n}' ({ty})"), t);
-        let c = read_component(&mut f, &n, &ty, &names, &fluid_nodes)?;
+        let expanded = if ty == "lump-file" || ty == "effective-mass" {
+            let mut added = LumpFileExpansion {
+                names: &mut names,
+                thermal_nodes: &mut thermal_nodes,
+                signals: &mut signals,
+                base,
+            };
+            added.expand(&mut f, &n, &ty)?
+        } else {
+            vec![read_component(&mut f, &n, &ty, &names, &fluid_nodes)?]
+        };
         f.finish()?;
-        let ports = c.ports();
-        // a path may not connect a lump to itself
-        if ports.len() >= 2 && ports[0] == ports[1] {
-            return Err(CircuitError::Field {
-                file: file.into(),
-                place: format!("component '{n}' ({ty})"),
-                message: "doubly connected: both ports name the same lump or node".into(),
-            });
-        }
-        if ty == "tie" {
-            if let [Port::Fluid(a), Port::Thermal(b)] = ports[..] {
-                if !ties_seen.insert((a, b)) {
+        for c in expanded {
+            let ports = c.ports();
+            // a path may not connect a lump to itself
+            if ports.len() >= 2 && ports[0] == ports[1] {
+                return Err(CircuitError::Field {
+                    file: file.into(),
+                    place: format!("component '{n}' ({ty})"),
+                    message: "doubly connected: both ports name the same lump or node".into(),
+                });
+            }
+            if ty == "tie" || ty == "lump-file" || ty == "effective-mass" {
+                if let [Port::Fluid(a), Port::Thermal(b)] = ports[..] {
+                    if !ties_seen.insert((a, b)) {
+                        return Err(CircuitError::Field {
+                            file: file.into(),
+                            place: format!("component '{n}' (tie)"),
+                            message: format!(
+                                "a second tie between lump '{}' and node '{}': a film is counted once",
+                                fluid_nodes[a].name, thermal_nodes[b].name
+                            ),
+                        });
+                    }
+                }
+            }
+            let mut driven = Vec::new();
+            c.drive_volumes(0.0, &vec![0.0; signals.len()], &signals, &mut driven);
+            for (lump, _, _) in driven {
+                if let Some(other) = drivers.insert(lump, n.clone()) {
                     return Err(CircuitError::Field {
                         file: file.into(),
-                        place: format!("component '{n}' (tie)"),
+                        place: format!("component '{n}' ({ty})"),
                         message: format!(
-                            "a second tie between lump '{}' and node '{}': a film is counted once",
-                            fluid_nodes[a].name, thermal_nodes[b].name
+                            "doubly connected: lump '{}' is already driven by '{other}'",
+                            fluid_nodes[lump].name
                         ),
                     });
                 }
             }
+            components.push(c);
         }
-        let mut driven = Vec::new();
-        c.drive_volumes(0.0, &vec![0.0; signals.len()], &signals, &mut driven);
-        for (lump, _, _) in driven {
-            if let Some(other) = drivers.insert(lump, n.clone()) {
-                return Err(CircuitError::Field {
-                    file: file.into(),
-                    place: format!("component '{n}' ({ty})"),
-                    message: format!(
-                        "doubly connected: lump '{}' is already driven by '{other}'",
-                        fluid_nodes[lump].name
-                    ),
-                });
-            }
-        }
-        components.push(c);
     }
     // every lump and node connected; driven volumes driven
     let mut connected_f = vec![false; fluid_nodes.len()];

@@ -293,23 +293,20 @@ where
         .y_label_area_size(260)
         .build_cartesian_2d(-m..m, 0.0..n)
         .map_err(|e| e.to_string())?;
-    let labels: Vec<String> = bars.iter().map(|b| b.0.clone()).collect();
     chart
         .configure_mesh()
         .disable_y_mesh()
-        .y_labels(bars.len().max(1))
-        .y_label_formatter(&|y| {
-            let k = (n - y - 0.5).round();
-            if k >= 0.0 && (k as usize) < labels.len() && (y - y.floor() - 0.5).abs() < 0.25 {
-                labels[k as usize].clone()
-            } else {
-                String::new()
-            }
-        })
-        .x_desc("change of the output from nominal")
+        .y_labels(0)
+        .x_desc("change of the output from nominal (blue: parameter low, orange: parameter high)")
         .label_style(("sans-serif", 14))
         .draw()
         .map_err(|e| e.to_string())?;
+    for (i, (label, _, _)) in bars.iter().enumerate() {
+        let y = n - i as f64 - 0.5;
+        let (_, py) = chart.backend_coord(&(-m, y));
+        root.draw_text(label, &("sans-serif", 14).into_text_style(&root), (12, py - 8))
+            .map_err(|e| e.to_string())?;
+    }
     for (i, (_, lo, hi)) in bars.iter().enumerate() {
         let y = n - i as f64;
         for (v, c) in [(*lo, COLORS[0]), (*hi, COLORS[1])] {
