@@ -33,6 +33,11 @@
 //! kind = "reduce"                     # `lumpkit reduce`: lump file <name>.lump.toml, plots,
 //! mesh = "meshes/manifold.msh"        # report; the step fails when the fit misses its target
 //! spec = "meshes/manifold.toml"       # (default: the mesh's .toml beside it)
+//!
+//! [[steps]]
+//! name = "manifold-soak"
+//! kind = "simulate"                   # `lumpkit simulate`: results, ledger, plots in <out>/<name>/;
+//! circuit = "examples/network/manifold_soak.toml"   # fails on an error or a residual > 1e-6
 //! ```
 //!
 //! Relative paths in a pipeline file are relative to the working directory (run it from the
@@ -331,10 +336,13 @@ pub struct Expect {
 pub struct StepConfig {
     /// Name (used for output files).
     pub name: String,
-    /// mesh | solve | convergence | reduce
+    /// mesh | solve | convergence | reduce | simulate
     pub kind: String,
-    /// Mesh file.
+    /// Mesh file (every kind but simulate).
+    #[serde(default)]
     pub mesh: PathBuf,
+    /// Circuit file (simulate).
+    pub circuit: Option<PathBuf>,
     /// Mesh unit (overrides the spec's).
     pub length_unit: Option<String>,
     /// Spec file (solve, convergence).
@@ -381,8 +389,16 @@ impl PipelineConfig {
                 file: path.into(),
                 message: format!("steps[{i}] ('{}'): {m}", s.name),
             };
+            if s.kind != "simulate" && s.mesh.as_os_str().is_empty() {
+                return Err(bad(format!("kind = \"{}\" needs mesh = \"FILE\"", s.kind)));
+            }
             match s.kind.as_str() {
                 "mesh" | "reduce" => {}
+                "simulate" => {
+                    if s.circuit.is_none() {
+                        return Err(bad("kind = \"simulate\" needs circuit = \"FILE\"".into()));
+                    }
+                }
                 "solve" | "convergence" => {
                     if s.spec.is_none() {
                         return Err(bad(format!("kind = \"{}\" needs spec = \"FILE\"", s.kind)));
@@ -390,7 +406,7 @@ impl PipelineConfig {
                 }
                 k => {
                     return Err(bad(format!(
-                        "unknown kind '{k}' (mesh, solve, convergence, reduce)"
+                        "unknown kind '{k}' (mesh, solve, convergence, reduce, simulate)"
                     )))
                 }
             }
@@ -702,6 +718,40 @@ pub fn run(
                         100.0 * target,
                         100.0 * r.max_error_fitted_floored,
                         100.0 * r.max_error_held_out_floored
+                    )));
+                }
+            }
+            "simulate" => {
+                let path = step.circuit.clone().unwrap_or_default();
+                let mut c = crate::network::circuit::load(&path).map_err(|e| serr(e.to_string()))?;
+                let r = crate::network::run::run(&mut c.system, &c.run, |_| {});
+                let dir = out.join(&step.name);
+                let written =
+                    crate::network::output::write_all(&dir, &dir.join("plots"), &c.name, &path, &c.plots, &r)
+                        .map_err(serr)?;
+                files.extend(written);
+                log(&format!(
+                    "{}: {:.1} s simulated in {:.3} s, {} steps, energy residual {:.2e}",
+                    c.name,
+                    r.simulated_time_s,
+                    r.wall_time_s,
+                    r.stats.steps,
+                    r.ledger.energy_residual_relative
+                ));
+                let _ = writeln!(md, "Results in `{}`.\n", dir.display());
+                let _ = writeln!(
+                    md,
+                    "{}",
+                    crate::network::output::markdown(&c.name, &path, &r).replacen("# ", "### ", 1)
+                );
+                steps_json.push(json!({"name": step.name, "kind": "simulate", "summary": crate::network::output::summary_json(&c.name, &r)}));
+                if let Some(e) = r.error {
+                    return Err(serr(format!("simulation failed {e}")));
+                }
+                if r.ledger.energy_residual_relative > 1e-6 {
+                    return Err(serr(format!(
+                        "energy residual {:.3e} exceeds 1e-6 (PHYSICS.md 1.6)",
+                        r.ledger.energy_residual_relative
                     )));
                 }
             }

@@ -817,3 +817,76 @@ fn lump_file_component_conserves_energy_and_reaches_its_steady_state() {
         "{e}"
     );
 }
+
+#[test]
+fn steady_start_solves_the_network_at_rest() {
+    // initial = "steady" (SINDA STEADY): a 100 W heater on a node with 10 W/K to 300 K settles at
+    // 310 K exactly; a tank between two orifices (equal C_d A, 11 and 1 bar abs) sits where both
+    // mass flows agree, and nothing moves afterwards.
+    let text = r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 100.0
+output_interval_s = 10.0
+initial = "steady"
+rtol = 1e-8
+[[node]]
+name = "body"
+type = "diffusion"
+capacitance_j_per_k = 5000.0
+temperature_k = 350.0
+[[node]]
+name = "ambient"
+type = "boundary"
+temperature_k = 300.0
+[[component]]
+name = "heat"
+type = "heater"
+to = "body"
+power_w = 100.0
+[[component]]
+name = "loss"
+type = "conductor"
+a = "body"
+b = "ambient"
+conductance_w_per_k = 10.0
+[[lump]]
+name = "supply"
+type = "plenum"
+pressure_pa = 11e5
+temperature_k = 313.15
+[[lump]]
+name = "mid"
+type = "tank"
+volume_m3 = 1e-4
+pressure_pa = 2e5
+temperature_k = 330.0
+[[lump]]
+name = "drain"
+type = "plenum"
+pressure_pa = 1e5
+temperature_k = 313.15
+[[component]]
+name = "in"
+type = "orifice"
+from = "supply"
+to = "mid"
+cda_m2 = 1e-6
+[[component]]
+name = "out"
+type = "orifice"
+from = "mid"
+to = "drain"
+cda_m2 = 1e-6
+"#;
+    let r = simulate(text);
+    let t = r.series("body.temperature_k").unwrap();
+    assert!((t[0] - 310.0).abs() < 1e-6 && (t.last().unwrap() - 310.0).abs() < 1e-6, "{t:?}");
+    let p = r.series("mid.pressure_pa").unwrap();
+    let (m_in, m_out) = (last(&r, "in.mass_flow_kg_per_s"), last(&r, "out.mass_flow_kg_per_s"));
+    assert!(((m_in - m_out) / m_in).abs() < 1e-8, "{m_in} {m_out}");
+    assert!((p[0] - p.last().unwrap()).abs() < 1.0 && (p[0] - 6e5).abs() < 0.02e5, "{p:?}");
+    // the throttled oil in the tank is hotter than the supply, as the isenthalpic drop says
+    assert!(last(&r, "mid.temperature_k") > 313.15 && last(&r, "mid.temperature_k") < 313.7);
+}
