@@ -882,11 +882,88 @@ cda_m2 = 1e-6
 "#;
     let r = simulate(text);
     let t = r.series("body.temperature_k").unwrap();
-    assert!((t[0] - 310.0).abs() < 1e-6 && (t.last().unwrap() - 310.0).abs() < 1e-6, "{t:?}");
+    assert!(
+        (t[0] - 310.0).abs() < 1e-6 && (t.last().unwrap() - 310.0).abs() < 1e-6,
+        "{t:?}"
+    );
     let p = r.series("mid.pressure_pa").unwrap();
-    let (m_in, m_out) = (last(&r, "in.mass_flow_kg_per_s"), last(&r, "out.mass_flow_kg_per_s"));
+    let (m_in, m_out) = (
+        last(&r, "in.mass_flow_kg_per_s"),
+        last(&r, "out.mass_flow_kg_per_s"),
+    );
     assert!(((m_in - m_out) / m_in).abs() < 1e-8, "{m_in} {m_out}");
-    assert!((p[0] - p.last().unwrap()).abs() < 1.0 && (p[0] - 6e5).abs() < 0.02e5, "{p:?}");
+    assert!(
+        (p[0] - p.last().unwrap()).abs() < 1.0 && (p[0] - 6e5).abs() < 0.02e5,
+        "{p:?}"
+    );
     // the throttled oil in the tank is hotter than the supply, as the isenthalpic drop says
     assert!(last(&r, "mid.temperature_k") > 313.15 && last(&r, "mid.temperature_k") < 313.7);
+}
+
+#[test]
+fn paper_compat_line_form_shortens_the_time_constant_by_cv_over_cp() {
+    // A through-flow line lump at imposed pressure, fed by a step in inlet temperature: with
+    // (T1) the time constant is ρV/ṁ; the printed [E Eq 27] form with c_v makes it c_v/c_p of
+    // that, about 12 % shorter for HLP32 (PHYSICS.md 1.4, E24).
+    let base = r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 20.0
+output_interval_s = 0.05
+rtol = 1e-9
+atol_temperature_k = 1e-9
+[[lump]]
+name = "hot"
+type = "plenum"
+pressure_pa = 3e5
+temperature_k = 330.0
+[[lump]]
+name = "line"
+type = "imposed"
+pressure_pa = 2e5
+volume_m3 = 1e-4
+temperature_k = 310.0
+COMPAT
+[[lump]]
+name = "out"
+type = "plenum"
+pressure_pa = 1e5
+temperature_k = 310.0
+[[component]]
+name = "feed"
+type = "mass-flow"
+from = "hot"
+to = "line"
+mass_flow_kg_per_s = 0.02
+[[component]]
+name = "drain"
+type = "mass-flow"
+from = "line"
+to = "out"
+mass_flow_kg_per_s = 0.02
+"#;
+    let tau_at = |r: &RunResult| {
+        // time to reach 1 − 1/e of the (throttling-shifted) final rise
+        let t = r.series("time_s").unwrap();
+        let y = r.series("line.temperature_k").unwrap();
+        let (y0, y1) = (y[0], *y.last().unwrap());
+        let target = y0 + (1.0 - (-1.0f64).exp()) * (y1 - y0);
+        let k = y.iter().position(|&v| v >= target).unwrap();
+        t[k - 1] + (target - y[k - 1]) / (y[k] - y[k - 1]) * (t[k] - t[k - 1])
+    };
+    let a = simulate(&base.replace("COMPAT", ""));
+    let b = simulate(&base.replace("COMPAT", "paper_compat = true"));
+    let (ta, tb) = (tau_at(&a), tau_at(&b));
+    let f = LinearLiquid::builtin("hlp32").unwrap();
+    let ratio = f.specific_heat_cv(2e5, 325.0) / f.specific_heat(2e5, 325.0);
+    eprintln!(
+        "line time constant: (T1) {ta:.4} s, paper form {tb:.4} s, ratio {:.4} (c_v/c_p {ratio:.4})",
+        tb / ta
+    );
+    // c_v/c_p evaluated at one temperature while it varies over the step: 2 %
+    assert!((tb / ta / ratio - 1.0).abs() < 0.02);
+    // (T1) with constant mass flow: τ = ρV/ṁ, within the 5 % that ρ and c_p vary over 310–330 K
+    let rho = f.density(2e5, 320.0);
+    assert!((ta / (rho * 1e-4 / 0.02) - 1.0).abs() < 0.05, "{ta}");
 }

@@ -830,7 +830,20 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
                     Source::Value(v) => (constant_signal(&mut signals, format!("{n}.imposed_pressure"), v), v),
                 };
                 let p = if p.is_nan() { signals[k].initial_value() } else { p };
-                (FluidKind::Imposed { pressure: k, volume: law }, p, temperature?)
+                let paper_compat = match f.raw("paper_compat") {
+                    None => false,
+                    Some(toml::Value::Boolean(b)) => *b,
+                    Some(o) => return Err(f.err("paper_compat", format!("expected true or false, got {o}"))),
+                };
+                (
+                    FluidKind::Imposed {
+                        pressure: k,
+                        volume: law,
+                        paper_compat,
+                    },
+                    p,
+                    temperature?,
+                )
             }
             "plenum" => {
                 let ps = f.req_source("pressure_pa", Dimension::PRESSURE, &names)?;

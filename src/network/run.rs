@@ -318,12 +318,12 @@ fn steady_state(sys: &mut System, t: f64, y: &mut Vec<f64>, bdf: &BdfSettings) -
             message: e.message,
         })?;
         sys.error_scale(&yy, bdf.rtol, &mut scale);
-        // converged when one second of evolution changes nothing beyond the tolerance
+        // converged when an hour at these rates would move no unknown beyond its tolerance
         let norm = (0..sys.len())
             .filter(|&i| sys.mass()[i] != 0.0)
-            .map(|i| (f[i] * integ.t().max(1.0) / scale[i]).abs())
+            .map(|i| (f[i] * 3600.0 / scale[i]).abs())
             .fold(0.0, f64::max);
-        if norm < 1.0 && integ.t() > 1.0 {
+        if norm < 1.0 {
             *y = yy;
             result = Ok(());
             break;

@@ -100,6 +100,9 @@ pub enum FluidKind {
         pressure: usize,
         /// Volume law (Fixed or Driven).
         volume: VolumeLaw,
+        /// `paper_compat`: the printed [E Eq 27, 30] form `ρVc_v dT/dt = Σṁ_in(h_in − h) + Q`
+        /// (c_v, no dp/dt term) instead of (T1) (PHYSICS.md 1.4, E24).
+        paper_compat: bool,
     },
     /// Fixed p and T from signals.
     Plenum {
@@ -1013,7 +1016,7 @@ impl System {
                         dpdt: 0.0,
                     };
                 }
-                FluidKind::Imposed { pressure, volume } => {
+                FluidKind::Imposed { pressure, volume, .. } => {
                     let tt = y[s];
                     let p = signals[*pressure];
                     let dpdt = self.signals[*pressure].slope(t, &self.signals);
@@ -1160,13 +1163,16 @@ impl System {
                     f[s] = dm;
                     f[s + 1] = de;
                 }
-                FluidKind::Imposed { .. } => {
+                FluidKind::Imposed { paper_compat, .. } => {
                     let (p, tt) = (st.p, st.t);
                     let v = 1.0 / st.rho;
                     let beta = props.expansion(p, tt);
                     // (T1): ρVc_p dT/dt = Σṁ_in (h_in − h) + Q + P + βTV dp/dt
-                    let num = de - st.h * dm + beta * tt * st.volume * st.dpdt;
-                    let dtdt = num / (st.mass * st.cp);
+                    let dtdt = if *paper_compat {
+                        (de - st.h * dm) / (st.mass * props.specific_heat_cv(p, tt))
+                    } else {
+                        (de - st.h * dm + beta * tt * st.volume * st.dpdt) / (st.mass * st.cp)
+                    };
                     f[s] = dtdt;
                     // exchange with the pressure source: dE/dt − (E_in − p dV/dt)
                     let (vt, vp) = (
