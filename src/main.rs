@@ -639,9 +639,47 @@ fn run_solve(a: SolveArgs) -> Result<()> {
 
 fn run_pipeline(a: PipelineArgs) -> Result<()> {
     let cfg = lumpkit::pipeline::PipelineConfig::read(&a.file)?;
-    let report = lumpkit::pipeline::run(&cfg, a.out.as_deref(), &mut Bar(None), &mut |line: &str| {
-        eprintln!("{line}")
-    })?;
+    let mut fit =
+        |args: &[String], lump: &Path, plots: &Path| -> std::result::Result<(Vec<PathBuf>, String), String> {
+            let mut full: Vec<String> = vec!["lumpkit".into(), "fit".into()];
+            full.extend(args.iter().cloned());
+            full.extend([
+                "--out".into(),
+                lump.display().to_string(),
+                "--plot".into(),
+                plots.display().to_string(),
+            ]);
+            let command = full.join(" ");
+            let cli = Cli::try_parse_from(&full).map_err(|e| format!("{command}: {e}"))?;
+            let Command::Fit(f) = cli.command else {
+                return Err(format!("{command}: not a fit command"));
+            };
+            if let Ok(mut c) = FIT_COMMAND.lock() {
+                *c = Some(command.clone());
+            }
+            let r = run_fit(*f).map_err(|e| format!("{command}: {e:#}"));
+            if let Ok(mut c) = FIT_COMMAND.lock() {
+                *c = None;
+            }
+            r?;
+            let mut files = vec![lump.to_path_buf()];
+            if let Ok(rd) = std::fs::read_dir(plots) {
+                files.extend(rd.filter_map(|e| e.ok().map(|e| e.path())));
+            }
+            let summary = FIT_SUMMARY
+                .lock()
+                .ok()
+                .and_then(|mut c| c.take())
+                .unwrap_or_default();
+            Ok((files, format!("{command}\n{summary}")))
+        };
+    let report = lumpkit::pipeline::run(
+        &cfg,
+        a.out.as_deref(),
+        &mut Bar(None),
+        &mut |line: &str| eprintln!("{line}"),
+        Some(&mut fit),
+    )?;
     if a.json {
         print_json(&serde_json::to_value(&report)?)?;
     }
@@ -792,6 +830,9 @@ fn finish_fit(
     fragment: impl FnOnce() -> Result<lumpkit::lumpfile::LumpFragment>,
 ) -> Result<()> {
     eprint!("{summary}");
+    if let Ok(mut c) = FIT_SUMMARY.lock() {
+        *c = Some(summary.clone());
+    }
     if let Some(dir) = &common.plot {
         for f in plots(dir)? {
             eprintln!("wrote {}", f.display());
@@ -804,10 +845,16 @@ fn finish_fit(
         bail!("the fit did not converge ({reason}); no lump fragment written");
     }
     if let Some(out) = &common.out {
-        let command = std::iter::once("lumpkit".to_string())
-            .chain(std::env::args().skip(1))
-            .collect::<Vec<_>>()
-            .join(" ");
+        let command = FIT_COMMAND
+            .lock()
+            .ok()
+            .and_then(|c| c.clone())
+            .unwrap_or_else(|| {
+                std::iter::once("lumpkit".to_string())
+                    .chain(std::env::args().skip(1))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            });
         fragment()?
             .write(out, &command)
             .with_context(|| format!("writing {}", out.display()))?;
@@ -818,6 +865,11 @@ fn finish_fit(
     }
     Ok(())
 }
+
+/// The command line recorded in a fit fragment when the fit runs inside a pipeline.
+static FIT_COMMAND: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
+/// The summary of the last fit (for the pipeline report).
+static FIT_SUMMARY: std::sync::Mutex<Option<String>> = std::sync::Mutex::new(None);
 
 fn with_version(mut v: serde_json::Value) -> serde_json::Value {
     v["lumpkit_version"] = json!(lumpkit::VERSION);

@@ -343,6 +343,9 @@ pub struct StepConfig {
     pub mesh: PathBuf,
     /// Circuit file (simulate).
     pub circuit: Option<PathBuf>,
+    /// The `lumpkit fit` arguments (fit): `["case-drain", "DATA.csv", "--temperature", "T_in", ...]`;
+    /// the pipeline adds `--out <out>/<name>.lump.toml --plot <out>/<name>`.
+    pub args: Option<Vec<String>>,
     /// Mesh unit (overrides the spec's).
     pub length_unit: Option<String>,
     /// Spec file (solve, convergence).
@@ -389,11 +392,16 @@ impl PipelineConfig {
                 file: path.into(),
                 message: format!("steps[{i}] ('{}'): {m}", s.name),
             };
-            if s.kind != "simulate" && s.mesh.as_os_str().is_empty() {
+            if s.kind != "simulate" && s.kind != "fit" && s.mesh.as_os_str().is_empty() {
                 return Err(bad(format!("kind = \"{}\" needs mesh = \"FILE\"", s.kind)));
             }
             match s.kind.as_str() {
                 "mesh" | "reduce" => {}
+                "fit" => {
+                    if s.args.as_ref().is_none_or(|a| a.is_empty()) {
+                        return Err(bad("kind = \"fit\" needs args = [\"case-drain\" | \"thermal-mass\" | \"cooler\", DATA, ...]".into()));
+                    }
+                }
                 "simulate" => {
                     if s.circuit.is_none() {
                         return Err(bad("kind = \"simulate\" needs circuit = \"FILE\"".into()));
@@ -406,7 +414,7 @@ impl PipelineConfig {
                 }
                 k => {
                     return Err(bad(format!(
-                        "unknown kind '{k}' (mesh, solve, convergence, reduce, simulate)"
+                        "unknown kind '{k}' (mesh, solve, convergence, reduce, fit, simulate)"
                     )))
                 }
             }
@@ -485,11 +493,18 @@ fn load(step: &StepConfig, spec: Option<&SolveSpec>) -> Result<Mesh, PipelineErr
 }
 
 /// Run a pipeline. `log` receives progress lines for the user.
+/// Runs a `lumpkit fit` command line for a `fit` step (provided by the CLI, which owns the
+/// argument parser): `(args, lump-fragment path, plot folder)` → the files written and a summary.
+pub type FitRunner<'a> = &'a mut dyn FnMut(&[String], &Path, &Path) -> Result<(Vec<PathBuf>, String), String>;
+
+/// Run a pipeline. `fit` runs the `fit` steps (a pipeline with fit steps and no runner fails
+/// at those steps).
 pub fn run(
     cfg: &PipelineConfig,
     out_override: Option<&Path>,
     progress: &mut dyn Progress,
     log: &mut dyn FnMut(&str),
+    mut fit: Option<FitRunner>,
 ) -> Result<PipelineReport, PipelineError> {
     let t0 = Instant::now();
     let out = out_override
@@ -720,6 +735,27 @@ pub fn run(
                         100.0 * r.max_error_held_out_floored
                     )));
                 }
+            }
+            "fit" => {
+                let args = step.args.clone().unwrap_or_default();
+                let Some(runner) = fit.as_mut() else {
+                    return Err(serr(
+                        "fit steps need the lumpkit command line (run them with `lumpkit pipeline`)".into(),
+                    ));
+                };
+                let lump = out.join(format!("{}.lump.toml", step.name));
+                let plots = out.join(&step.name);
+                // the fit prints its own summary; the report keeps it
+                let (written, summary) = runner(&args, &lump, &plots).map_err(serr)?;
+                files.extend(written);
+                let _ = writeln!(
+                    md,
+                    "`lumpkit fit {}`\n\n```text\n{}```\n\nFragment `{}`.\n",
+                    args.join(" "),
+                    summary,
+                    lump.display()
+                );
+                steps_json.push(json!({"name": step.name, "kind": "fit", "args": args, "lump_file": lump}));
             }
             "simulate" => {
                 let path = step.circuit.clone().unwrap_or_default();
