@@ -67,42 +67,49 @@ const COLORS: [RGBColor; 8] = [
     RGBColor(127, 127, 127),
 ];
 
+type PngArea<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
+type SvgArea<'a> = DrawingArea<SVGBackend<'a>, plotters::coord::Shift>;
+
+/// Render one picture to `<base>.png` and `<base>.svg` through temporary names, then rename
+/// (no half-written plots). The two closures draw the same picture on the two backends.
+fn write_png_svg(
+    base: &Path,
+    size: (u32, u32),
+    png_draw: impl FnOnce(PngArea) -> Result<(), String>,
+    svg_draw: impl FnOnce(SvgArea) -> Result<(), String>,
+) -> Result<Vec<PathBuf>, PlotError> {
+    ensure_font();
+    if let Some(d) = base.parent() {
+        std::fs::create_dir_all(d).map_err(|e| PlotError {
+            file: base.into(),
+            message: e.to_string(),
+        })?;
+    }
+    let png = base.with_extension("png");
+    let svg = base.with_extension("svg");
+    let tmp_png = base.with_extension("tmp.png");
+    let tmp_svg = base.with_extension("tmp.svg");
+    png_draw(BitMapBackend::new(&tmp_png, size).into_drawing_area()).map_err(|e| PlotError {
+        file: png.clone(),
+        message: e,
+    })?;
+    svg_draw(SVGBackend::new(&tmp_svg, size).into_drawing_area()).map_err(|e| PlotError {
+        file: svg.clone(),
+        message: e,
+    })?;
+    for (t, f) in [(&tmp_png, &png), (&tmp_svg, &svg)] {
+        std::fs::rename(t, f).map_err(|e| PlotError {
+            file: f.clone(),
+            message: e.to_string(),
+        })?;
+    }
+    Ok(vec![png, svg])
+}
+
 impl LineChart {
     /// Write `<base>.png` and `<base>.svg`. Returns the two paths.
     pub fn write(&self, base: &Path) -> Result<Vec<PathBuf>, PlotError> {
-        ensure_font();
-        if let Some(d) = base.parent() {
-            std::fs::create_dir_all(d).map_err(|e| PlotError {
-                file: base.into(),
-                message: e.to_string(),
-            })?;
-        }
-        let png = base.with_extension("png");
-        let svg = base.with_extension("svg");
-        // Render to temporary names, then rename (no half-written plots).
-        let tmp_png = base.with_extension("tmp.png");
-        let tmp_svg = base.with_extension("tmp.svg");
-        {
-            let root = BitMapBackend::new(&tmp_png, (1000, 640)).into_drawing_area();
-            self.draw(root).map_err(|e| PlotError {
-                file: png.clone(),
-                message: e,
-            })?;
-        }
-        {
-            let root = SVGBackend::new(&tmp_svg, (1000, 640)).into_drawing_area();
-            self.draw(root).map_err(|e| PlotError {
-                file: svg.clone(),
-                message: e,
-            })?;
-        }
-        for (t, f) in [(&tmp_png, &png), (&tmp_svg, &svg)] {
-            std::fs::rename(t, f).map_err(|e| PlotError {
-                file: f.clone(),
-                message: e.to_string(),
-            })?;
-        }
-        Ok(vec![png, svg])
+        write_png_svg(base, (1000, 640), |r| self.draw(r), |r| self.draw(r))
     }
 
     fn bounds(&self) -> (f64, f64, f64, f64) {
@@ -234,39 +241,13 @@ where
 /// A tornado chart: one horizontal bar per parameter from its low-value change to its
 /// high-value change of an output (largest first). Writes `<base>.png` and `<base>.svg`.
 pub fn tornado(base: &Path, title: &str, bars: &[(String, f64, f64)]) -> Result<Vec<PathBuf>, PlotError> {
-    ensure_font();
-    if let Some(d) = base.parent() {
-        std::fs::create_dir_all(d).map_err(|e| PlotError {
-            file: base.into(),
-            message: e.to_string(),
-        })?;
-    }
-    let png = base.with_extension("png");
-    let svg = base.with_extension("svg");
-    let tmp_png = base.with_extension("tmp.png");
-    let tmp_svg = base.with_extension("tmp.svg");
     let height = (120 + 50 * bars.len()) as u32;
-    {
-        let root = BitMapBackend::new(&tmp_png, (1000, height)).into_drawing_area();
-        draw_tornado(root, title, bars).map_err(|e| PlotError {
-            file: png.clone(),
-            message: e,
-        })?;
-    }
-    {
-        let root = SVGBackend::new(&tmp_svg, (1000, height)).into_drawing_area();
-        draw_tornado(root, title, bars).map_err(|e| PlotError {
-            file: svg.clone(),
-            message: e,
-        })?;
-    }
-    for (t, f) in [(&tmp_png, &png), (&tmp_svg, &svg)] {
-        std::fs::rename(t, f).map_err(|e| PlotError {
-            file: f.clone(),
-            message: e.to_string(),
-        })?;
-    }
-    Ok(vec![png, svg])
+    write_png_svg(
+        base,
+        (1000, height),
+        |r| draw_tornado(r, title, bars),
+        |r| draw_tornado(r, title, bars),
+    )
 }
 
 fn draw_tornado<DB: DrawingBackend>(
