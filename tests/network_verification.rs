@@ -882,8 +882,9 @@ cda_m2 = 1e-6
 "#;
     let r = simulate(text);
     let t = r.series("body.temperature_k").unwrap();
+    // exact 310 K; the steady solve stops within the tolerance (atol_temperature_k = 1e-5 K)
     assert!(
-        (t[0] - 310.0).abs() < 1e-6 && (t.last().unwrap() - 310.0).abs() < 1e-6,
+        (t[0] - 310.0).abs() < 1e-5 && (t.last().unwrap() - 310.0).abs() < 1e-5,
         "{t:?}"
     );
     let p = r.series("mid.pressure_pa").unwrap();

@@ -390,9 +390,11 @@ impl Bdf {
             .quadrature(t, y, &mut self.g)
             .map_err(|error| StepError::Eval { time_s: t, error })?;
         self.stats.rhs_evaluations += 1;
-        let mass = system.mass();
+        let mass = system.mass().to_vec();
         system.error_scale(y, self.settings.rtol, &mut self.scale);
-        // Initial step from the differential rows (Hairer, Nørsett & Wanner II.4 first estimate).
+        // Initial step from the differential rows (Hairer, Nørsett & Wanner II.4): the first
+        // estimate 0.01 d0/d1, then the second-derivative estimate from an explicit Euler probe,
+        // so a restart into a fast transient does not start with a step many times too large.
         let span = (t_bound - t).abs();
         let h = match self.settings.first_step_s {
             Some(h) => h,
@@ -404,8 +406,25 @@ impl Bdf {
                     1e-6
                 } else {
                     0.01 * d0 / d1
-                };
-                h0.min(span.max(1e-12))
+                }
+                .min(span.max(1e-12));
+                let y1: Vec<f64> = (0..n).map(|i| y[i] + h0 * fd[i]).collect();
+                let mut f1 = vec![0.0; n];
+                match system.rhs(t + h0, &y1, &mut f1) {
+                    Ok(()) => {
+                        self.stats.rhs_evaluations += 1;
+                        let df: Vec<f64> = (0..n).map(|i| (f1[i] - self.f[i]) * mass[i]).collect();
+                        let d2 = rms(&df, &self.scale) / h0;
+                        let h1 = if d1.max(d2) <= 1e-15 {
+                            (h0 * 1e-3).max(1e-6)
+                        } else {
+                            (0.01 / d1.max(d2)).sqrt()
+                        };
+                        (100.0 * h0).min(h1)
+                    }
+                    // the probe left the physical states: be cautious
+                    Err(_) => h0 * 1e-3,
+                }
             }
         };
         self.h_abs = h.min(self.settings.max_step_s).min(span.max(1e-12)).max(1e-12);

@@ -301,6 +301,20 @@ pub struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
+    /// The pressure difference `p_a − p_b` (Pa) of a path from `a` to `b` and the density of
+    /// its upstream lump (kg/m³).
+    pub fn path_state(&self, a: usize, b: usize) -> (f64, f64) {
+        let dp = self.fluid[a].p - self.fluid[b].p;
+        (
+            dp,
+            if dp >= 0.0 {
+                self.fluid[a].rho
+            } else {
+                self.fluid[b].rho
+            },
+        )
+    }
+
     /// Mass flow `mdot` (kg/s) from fluid node `a` to `b`, carrying the upwind enthalpy.
     pub fn flow(&mut self, a: usize, b: usize, mdot: f64) {
         let h = if mdot >= 0.0 {

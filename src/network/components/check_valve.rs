@@ -50,12 +50,7 @@ impl Component for CheckValve {
         vec![Port::Fluid(self.a), Port::Fluid(self.b)]
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
-        let dp = ctx.fluid[self.a].p - ctx.fluid[self.b].p;
-        let rho = if dp >= 0.0 {
-            ctx.fluid[self.a].rho
-        } else {
-            ctx.fluid[self.b].rho
-        };
+        let (dp, rho) = ctx.path_state(self.a, self.b);
         let opening = smoothstep((dp - self.crack_pa) / (self.full_open_pa - self.crack_pa));
         let mdot = orifice_flow(opening * self.cda_m2, rho, dp, self.transition_pa)
             + self.leakage_m3_per_s_pa * rho * dp;

@@ -75,8 +75,7 @@ impl Component for Cylinder {
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let (a, b) = (ctx.fluid[self.chamber_a], ctx.fluid[self.chamber_b]);
-        let dp = a.p - b.p;
-        let rho = if dp >= 0.0 { a.rho } else { b.rho };
+        let (dp, rho) = ctx.path_state(self.chamber_a, self.chamber_b);
         ctx.flow(
             self.chamber_a,
             self.chamber_b,

@@ -40,12 +40,7 @@ impl Component for Orifice {
         super::signal_list(&[self.cda_m2])
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
-        let dp = ctx.fluid[self.a].p - ctx.fluid[self.b].p;
-        let rho = if dp >= 0.0 {
-            ctx.fluid[self.a].rho
-        } else {
-            ctx.fluid[self.b].rho
-        };
+        let (dp, rho) = ctx.path_state(self.a, self.b);
         let cda = super::value(self.cda_m2, ctx.signals).max(0.0);
         let mdot = orifice_flow(cda, rho, dp, self.transition_pa);
         ctx.flow(self.a, self.b, mdot);

@@ -34,12 +34,7 @@ impl Component for ReliefValve {
         vec![Port::Fluid(self.a), Port::Fluid(self.b)]
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
-        let dp = ctx.fluid[self.a].p - ctx.fluid[self.b].p;
-        let rho = if dp >= 0.0 {
-            ctx.fluid[self.a].rho
-        } else {
-            ctx.fluid[self.b].rho
-        };
+        let (dp, rho) = ctx.path_state(self.a, self.b);
         let x = dp - self.crack_pa;
         let over = 0.5 * ((x * x + self.smoothing_pa * self.smoothing_pa).sqrt() + x);
         let q = self.gain_m3_per_s_pa * over + self.leakage_m3_per_s_pa * dp;
