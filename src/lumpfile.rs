@@ -83,6 +83,25 @@ pub struct Table {
     pub value: Vec<f64>,
 }
 
+impl Table {
+    /// Linear interpolation, constant beyond the ends.
+    pub fn at(&self, t_k: f64) -> f64 {
+        let (t, v) = (&self.temperature_k, &self.value);
+        if t.is_empty() {
+            return f64::NAN;
+        }
+        let last = t.len() - 1;
+        if t_k <= t[0] {
+            return v[0];
+        }
+        if t_k >= t[last] {
+            return v[last];
+        }
+        let i = t.partition_point(|&x| x <= t_k) - 1;
+        v[i] + (t_k - t[i]) / (t[i + 1] - t[i]) * (v[i + 1] - v[i])
+    }
+}
+
 /// The component block.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -1064,8 +1064,7 @@ fn run_simulate(a: SimulateArgs) -> Result<()> {
         }
     });
     bar.end();
-    let files = output::write_all(&out, &plot_dir, &c.name, &a.circuit, &c.plots, &r)
-        .map_err(|e| anyhow::anyhow!(e))?;
+    let files = output::write_all(&out, &plot_dir, &c, &r).map_err(|e| anyhow::anyhow!(e))?;
     if a.json {
         print_json(&output::summary_json(&c.name, &r))?;
     } else {

@@ -763,8 +763,7 @@ pub fn run(
                 let r = crate::network::run::run(&mut c.system, &c.run, |_| {});
                 let dir = out.join(&step.name);
                 let written =
-                    crate::network::output::write_all(&dir, &dir.join("plots"), &c.name, &path, &c.plots, &r)
-                        .map_err(serr)?;
+                    crate::network::output::write_all(&dir, &dir.join("plots"), &c, &r).map_err(serr)?;
                 files.extend(written);
                 log(&format!(
                     "{}: {:.1} s simulated in {:.3} s, {} steps, energy residual {:.2e}",
@@ -778,7 +777,7 @@ pub fn run(
                 let _ = writeln!(
                     md,
                     "{}",
-                    crate::network::output::markdown(&c.name, &path, &r).replacen("# ", "### ", 1)
+                    crate::network::output::markdown(&c.name, &path, &c.report, &r).replacen("# ", "### ", 1)
                 );
                 steps_json.push(json!({"name": step.name, "kind": "simulate", "summary": crate::network::output::summary_json(&c.name, &r)}));
                 if let Some(e) = r.error {

@@ -758,6 +758,7 @@ lump = "oil"
 temperature_k = 288.7056
 moving_state = "moving"
 moving = "moving"
+temperature_dependent = false
 "#,
         288.7056 + r * 4000.0
     );
@@ -967,4 +968,84 @@ mass_flow_kg_per_s = 0.02
     // (T1) with constant mass flow: τ = ρV/ṁ, within the 5 % that ρ and c_p vary over 310–330 K
     let rho = f.density(2e5, 320.0);
     assert!((ta / (rho * 1e-4 / 0.02) - 1.0).abs() < 0.05, "{ta}");
+}
+
+#[test]
+fn temperature_dependent_capacitance_of_a_lump_file_cools_as_the_quadrature_says() {
+    // The static mass of fits/actuator.lump.toml with its CRES c(T) table (C = C_ref c(T)/c(T_ref))
+    // tied to a 90 K boundary (a body on the -300 F cone): C(T) dT/dt = UA (T_b − T), so the time
+    // to cool from T0 to T is t(T) = ∫_T^T0 C(T')/(UA (T' − T_b)) dT', integrated here by
+    // composite Simpson on the file's table independently of the simulator. The ledger closes
+    // because the node's unknown is its energy ∫C dT.
+    let lf = lumpkit::lumpfile::LumpFile::read(Path::new("fits/actuator.lump.toml")).unwrap();
+    let st = lf.effective_mass.iter().find(|e| e.state == "static").unwrap();
+    let tab = lf.component.specific_heat_j_per_kg_k.clone().unwrap();
+    let c_ref = tab.at(lf.component.reference_temperature_k);
+    let (c0, ua) = (st.capacitance_j_per_k, 10.0 * st.conductance_w_per_k);
+    let (t0, tb) = (290.0, 90.0);
+    let text = format!(
+        r#"
+[circuit]
+fluid = "mil-prf-83282"
+[simulation]
+until_s = 100.0
+output_interval_s = 1.0
+rtol = 1e-9
+atol_temperature_k = 1e-8
+[[node]]
+name = "cone"
+type = "boundary"
+temperature_k = {tb}
+[[lump]]
+name = "dummy"
+type = "plenum"
+pressure_pa = 1e6
+temperature_k = 290.0
+[[component]]
+name = "act"
+type = "effective-mass"
+file = "../../fits/actuator.lump.toml"
+lump = "dummy"
+temperature_k = {t0}
+[[component]]
+name = "leak"
+type = "conductor"
+a = "act.static"
+b = "cone"
+conductance_w_per_k = {ua}
+"#
+    );
+    let mut circ = circuit::parse(&text, Path::new("examples/network/x.toml"), &BTreeMap::new()).unwrap();
+    let res = run(&mut circ.system, &circ.run, |_| {});
+    assert!(res.error.is_none(), "{:?}", res.error);
+    // the tie to the plenum at 290 K is there too: T_b,eff and UA_eff of the two in parallel
+    let ua_tie = st.conductance_w_per_k;
+    let ua_tot = ua + ua_tie;
+    let tb_eff = (ua * tb + ua_tie * 290.0) / ua_tot;
+    let cap = |t: f64| c0 * tab.at(t) / c_ref;
+    let tau = c0 / ua_tot;
+    for t_check in [(0.5 * tau).round(), tau.round(), (2.0 * tau).round()] {
+        let t_sim = at(&res, "act.static.temperature_k", t_check);
+        assert!(t_sim > tb_eff + 10.0, "{t_sim}");
+        // time to reach t_sim from t0 by Simpson (2000 intervals)
+        let n = 2000;
+        let h = (t0 - t_sim) / n as f64;
+        let g = |t: f64| cap(t) / (ua_tot * (t - tb_eff));
+        let mut sum = g(t_sim) + g(t0);
+        for i in 1..n {
+            sum += g(t_sim + i as f64 * h) * if i % 2 == 1 { 4.0 } else { 2.0 };
+        }
+        let time = sum * h / 3.0;
+        assert!(
+            (time / t_check - 1.0).abs() < 1e-5,
+            "at {t_check} s: T = {t_sim} K is reached after {time} s"
+        );
+    }
+    assert!(
+        res.ledger.energy_residual_relative.abs() < 1e-9,
+        "{}",
+        res.ledger.energy_residual_relative
+    );
+    // and the capacitance really varies: c(200 K)/c(290 K) of CRES is below 0.92
+    assert!(tab.at(200.0) / tab.at(290.0) < 0.92);
 }

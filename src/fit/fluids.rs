@@ -50,6 +50,9 @@ struct RawFluid {
     /// Vapour (or air-release) pressure (Pa): the simulator stops below it.
     #[serde(default)]
     vapour_pressure_pa: Option<f64>,
+    /// Service temperature range [min, max] (K) a report checks every lump against.
+    #[serde(default)]
+    allowed_temperature_k: Option<[f64; 2]>,
 }
 
 /// Dynamic viscosity model at atmospheric pressure (PHYSICS.md 3 and 6.2).
@@ -101,6 +104,7 @@ pub struct Fluid {
     viscosity: Option<Viscosity>,
     bulk_modulus: Option<f64>,
     vapour_pressure: Option<f64>,
+    allowed_temperature: Option<[f64; 2]>,
 }
 
 impl Fluid {
@@ -144,6 +148,7 @@ impl Fluid {
             viscosity: r.viscosity.clone(),
             bulk_modulus: r.bulk_modulus_pa,
             vapour_pressure: r.vapour_pressure_pa,
+            allowed_temperature: r.allowed_temperature_k,
         })
     }
 
@@ -164,6 +169,7 @@ impl Fluid {
             viscosity: None,
             bulk_modulus: None,
             vapour_pressure: None,
+            allowed_temperature: None,
         }
     }
 
@@ -196,6 +202,11 @@ impl Fluid {
     /// Vapour (air-release) pressure (Pa), if the table has it.
     pub fn vapour_pressure(&self) -> Option<f64> {
         self.vapour_pressure
+    }
+
+    /// Service temperature range [min, max] (K), when the table gives one.
+    pub fn allowed_temperature_k(&self) -> Option<[f64; 2]> {
+        self.allowed_temperature
     }
 
     /// Density (kg/m³) at `t_k`.

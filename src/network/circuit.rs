@@ -59,7 +59,7 @@ use super::components::cylinder::Cylinder;
 use super::components::flow_source::{FlowSource, SetFlow};
 use super::components::heater::Heater;
 use super::components::orifice::Orifice;
-use super::components::pump::{CaseHeat, Leakage, Pump, TorqueLoss};
+use super::components::pump::{CaseHeat, Compensator, Leakage, Pump, TorqueLoss};
 use super::components::radiation::Radiation;
 use super::components::relief_valve::ReliefValve;
 use super::components::stube::{Stube, TubeGeometry};
@@ -70,8 +70,8 @@ use super::port::Port;
 use super::run::{Initial, RunSettings};
 use super::signal::{Interpolation, Measure, Signal, SignalKind, Source};
 use super::system::{
-    Capacitance, Component, FluidKind, FluidNode, NetworkSettings, System, ThermalKind, ThermalNode,
-    VolumeLaw,
+    Capacitance, CapacitanceTable, Component, FluidKind, FluidNode, NetworkSettings, System, ThermalKind,
+    ThermalNode, VolumeLaw,
 };
 use crate::units::{self, Dimension};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -118,6 +118,69 @@ pub struct PlotRequest {
     pub title: String,
     /// Output columns.
     pub variables: Vec<String>,
+    /// Time window (s, simulation time), `None` for the whole run.
+    pub window_s: Option<(f64, f64)>,
+    /// The x axis shows `t − time_origin_s` (s), e.g. time from liftoff.
+    pub time_origin_s: f64,
+    /// x-axis label.
+    pub x_label: String,
+    /// Display unit of the y axis (converted at this edge only), with its name.
+    pub unit: Option<(String, crate::units::Unit)>,
+}
+
+/// What a metric computes over its window of the output rows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum MetricKind {
+    /// Largest value.
+    Max,
+    /// Smallest value.
+    Min,
+    /// Time average (trapezoidal).
+    Mean,
+    /// Value at the window end.
+    Final,
+    /// Largest |value − reference|.
+    MaxAbsDeviation,
+    /// Largest value minus the value at the window start.
+    Rise,
+}
+
+/// A named figure of a run (`[[metric]]`): the report prints it, the JSON summary carries it,
+/// golden-run tests compare it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Metric {
+    /// Name.
+    pub name: String,
+    /// Output column.
+    pub variable: String,
+    /// Kind.
+    pub kind: MetricKind,
+    /// Window (s).
+    pub from_s: f64,
+    /// Window end (s).
+    pub to_s: f64,
+    /// Reference for `max-abs-deviation`.
+    pub reference: f64,
+    /// Acceptance limit: the report marks the metric as failing above it.
+    pub limit_max: Option<f64>,
+    /// Acceptance limit below.
+    pub limit_min: Option<f64>,
+    /// What it shows (one sentence for the report).
+    pub description: String,
+}
+
+/// What the Markdown report adds to the run figures (`[report]`, `[[metric]]`).
+#[derive(Debug, Clone, Default)]
+pub struct ReportSpec {
+    /// Service temperature range of the fluid (K): the report sets every fluid lump's extremes
+    /// against it.
+    pub allowed_temperature_k: Option<(f64, f64)>,
+    /// Names of the fluid lumps (those with a temperature of their own).
+    pub fluid_lumps: Vec<String>,
+    /// Metrics.
+    pub metrics: Vec<Metric>,
+    /// Free Markdown appended to the report (`notes`).
+    pub notes: String,
 }
 
 /// A loaded circuit.
@@ -132,6 +195,8 @@ pub struct Circuit {
     pub run: RunSettings,
     /// Plots.
     pub plots: Vec<PlotRequest>,
+    /// Report contents.
+    pub report: ReportSpec,
 }
 
 struct Names {
@@ -238,6 +303,14 @@ impl<'a> Fields<'a> {
             None => Ok(None),
             Some(toml::Value::String(s)) => Ok(Some(s.clone())),
             Some(other) => Err(self.err(key, format!("expected a string, got {other}"))),
+        }
+    }
+
+    fn bool(&mut self, key: &str) -> Result<Option<bool>, CircuitError> {
+        match self.raw(key) {
+            None => Ok(None),
+            Some(toml::Value::Boolean(b)) => Ok(Some(*b)),
+            Some(other) => Err(self.err(key, format!("expected true or false, got {other}"))),
         }
     }
 
@@ -419,16 +492,33 @@ struct LumpFileExpansion<'a> {
 }
 
 impl LumpFileExpansion<'_> {
-    fn add_node(&mut self, f: &Fields, name: String, c: f64, t0: f64) -> Result<usize, CircuitError> {
+    fn add_node(
+        &mut self,
+        f: &Fields,
+        name: String,
+        c: f64,
+        shape: Option<&[(f64, f64)]>,
+        t0: f64,
+    ) -> Result<usize, CircuitError> {
         if self.names.nodes.contains_key(&name) || self.names.lumps.contains_key(&name) {
             return Err(f.err("", format!("the node '{name}' it creates already exists")));
         }
         if !(c > 0.0) {
             return Err(f.err("file", format!("node '{name}': capacitance {c} J/K must be > 0")));
         }
+        let cap = match shape {
+            None => Capacitance::constant(c),
+            Some(pts) => Capacitance::table(
+                CapacitanceTable::new(
+                    pts.iter().map(|p| p.0).collect(),
+                    pts.iter().map(|p| c * p.1).collect(),
+                )
+                .map_err(|e| f.err("file", format!("node '{name}': {e}")))?,
+            ),
+        };
         self.thermal_nodes.push(ThermalNode {
             name: name.clone(),
-            kind: ThermalKind::Diffusion(Capacitance::constant(c)),
+            kind: ThermalKind::Diffusion(cap),
             initial_k: t0,
             first_state: 0,
         });
@@ -445,8 +535,38 @@ impl LumpFileExpansion<'_> {
     ) -> Result<Vec<Box<dyn Component>>, CircuitError> {
         let rel = f.req_string("file")?;
         let path = self.base.join(&rel);
-        let lf = crate::lumpfile::LumpFile::read(&path).map_err(|e| f.err("file", e.to_string()))?;
+        // a whole lump file (from `reduce`), or for `effective-mass` also a fit fragment
+        let is_fragment = std::fs::read_to_string(&path)
+            .ok()
+            .and_then(|t| t.parse::<toml::Table>().ok())
+            .is_some_and(|t| t.contains_key("fragment"));
+        let (lf, effective) = if is_fragment && ty == "effective-mass" {
+            let fr = crate::lumpfile::LumpFragment::read(&path).map_err(|e| f.err("file", e.to_string()))?;
+            (None, fr.effective_mass)
+        } else {
+            let lf = crate::lumpfile::LumpFile::read(&path).map_err(|e| f.err("file", e.to_string()))?;
+            let eff = lf.effective_mass.clone();
+            (Some(lf), eff)
+        };
         let t0 = f.positive("temperature_k", Dimension::TEMPERATURE)?;
+        // C(T) = C_ref c(T)/c(T_ref) when the file says its capacitances scale with the
+        // material's specific heat (a reduced body on a -300 F cone loses half its C);
+        // `temperature_dependent = false` keeps them at T_ref
+        let scaled = f.bool("temperature_dependent")?.unwrap_or(true);
+        let shape_pts: Option<Vec<(f64, f64)>> = match lf.as_ref().map(|l| &l.component) {
+            Some(c) if scaled && c.capacitance_scaling == "specific-heat" => {
+                c.specific_heat_j_per_kg_k.as_ref().map(|tab| {
+                    let c_ref = tab.at(c.reference_temperature_k);
+                    tab.temperature_k
+                        .iter()
+                        .zip(&tab.value)
+                        .map(|(&t, &v)| (t, v / c_ref))
+                        .collect()
+                })
+            }
+            _ => None,
+        };
+        let shape = shape_pts.as_deref();
         let mut out: Vec<Box<dyn Component>> = Vec::new();
         if ty == "effective-mass" {
             // PHYSICS.md 6.4 item 4: the static mass always tied to the lump; the extra mass of
@@ -455,27 +575,29 @@ impl LumpFileExpansion<'_> {
             let lump = f.lump("lump", self.names)?;
             let state_s = f.string("static_state")?.unwrap_or_else(|| "static".into());
             let find = |st: &str, f: &Fields| {
-                lf.effective_mass
-                    .iter()
-                    .find(|e| e.state == st)
-                    .cloned()
-                    .ok_or_else(|| {
-                        f.err(
-                            "file",
-                            format!(
-                                "{}: no effective_mass state '{st}' (has: {})",
-                                path.display(),
-                                lf.effective_mass
-                                    .iter()
-                                    .map(|e| e.state.clone())
-                                    .collect::<Vec<_>>()
-                                    .join(", ")
-                            ),
-                        )
-                    })
+                effective.iter().find(|e| e.state == st).cloned().ok_or_else(|| {
+                    f.err(
+                        "file",
+                        format!(
+                            "{}: no effective_mass state '{st}' (has: {})",
+                            path.display(),
+                            effective
+                                .iter()
+                                .map(|e| e.state.clone())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    )
+                })
             };
             let st = find(&state_s, f)?;
-            let j = self.add_node(f, format!("{name}.{}", st.state), st.capacitance_j_per_k, t0)?;
+            let j = self.add_node(
+                f,
+                format!("{name}.{}", st.state),
+                st.capacitance_j_per_k,
+                shape,
+                t0,
+            )?;
             out.push(Box::new(Tie {
                 name: format!("{name}.{}.tie", st.state),
                 lump,
@@ -493,7 +615,7 @@ impl LumpFileExpansion<'_> {
                         format!("state '{mv}' must have more capacitance and conductance than '{}' (ΔC = {dc} J/K, ΔUA = {dua} W/K)", st.state),
                     ));
                 }
-                let k = self.add_node(f, format!("{name}.{}", m.state), dc, t0)?;
+                let k = self.add_node(f, format!("{name}.{}", m.state), dc, shape, t0)?;
                 self.signals.push(Signal {
                     name: format!("{name}.{}.ua", m.state),
                     kind: SignalKind::Gain {
@@ -514,6 +636,12 @@ impl LumpFileExpansion<'_> {
             return Ok(out);
         }
         // lump-file: every node, link and tie of the reduced network
+        let Some(lf) = lf else {
+            return Err(f.err(
+                "file",
+                format!("{} is a fit fragment, not a reduced lump file", path.display()),
+            ));
+        };
         let terminals = match f.raw("terminals") {
             Some(toml::Value::Table(t)) => t.clone(),
             _ => return Err(f.err("terminals", "missing: a table terminal = \"lump or node\"")),
@@ -552,9 +680,99 @@ impl LumpFileExpansion<'_> {
                 ));
             }
         }
+        // terminal = "signal": the terminal's film conductances times a schedule (a purge that
+        // stops after liftoff); the series body conduction is not scaled, which is right when the
+        // film dominates (h = 5 W/(m² K) against aluminium)
+        let mut scale_of: HashMap<String, usize> = HashMap::new();
+        if let Some(v) = f.raw("terminal_scale") {
+            let t = v
+                .as_table()
+                .ok_or_else(|| f.err("terminal_scale", "expected a table terminal = \"signal\""))?
+                .clone();
+            for (term, sig) in &t {
+                let key = format!("terminal_scale.{term}");
+                if !file_terminals.contains(term) {
+                    return Err(f.err(&key, format!("{} has no terminal '{term}'", path.display())));
+                }
+                let sname = sig
+                    .as_str()
+                    .ok_or_else(|| f.err(&key, "expected a signal name"))?;
+                let j = *self
+                    .names
+                    .signals
+                    .get(sname)
+                    .ok_or_else(|| f.err(&key, format!("no signal '{sname}' defined above this one")))?;
+                if correlations.contains_key(term) {
+                    return Err(f.err(&key, "a terminal with a correlation cannot also be scaled"));
+                }
+                scale_of.insert(term.clone(), j);
+            }
+        }
+        // radiation = [{ terminal, to, emissivity, view_factor }]: each node tied to the terminal
+        // radiates to `to` with GR = ε_eff A F, A its tie area (PHYSICS.md 6.5)
+        let mut radiators = Vec::new();
+        if let Some(v) = f.raw("radiation") {
+            let arr = v
+                .as_array()
+                .ok_or_else(|| {
+                    f.err(
+                        "radiation",
+                        "expected an array of { terminal, to, emissivity, view_factor }",
+                    )
+                })?
+                .clone();
+            for (k, r) in arr.iter().enumerate() {
+                let key = format!("radiation[{k}]");
+                let r = r.as_table().ok_or_else(|| f.err(&key, "expected a table"))?;
+                let get_s = |name: &str| {
+                    r.get(name)
+                        .and_then(|x| x.as_str())
+                        .map(str::to_string)
+                        .ok_or_else(|| f.err(&format!("{key}.{name}"), "missing (a string)"))
+                };
+                let get_f = |name: &str, default: Option<f64>| match r
+                    .get(name)
+                    .and_then(|x| x.as_float().or_else(|| x.as_integer().map(|i| i as f64)))
+                {
+                    Some(x) if (0.0..=1.0).contains(&x) && x > 0.0 => Ok(x),
+                    Some(x) => Err(f.err(&format!("{key}.{name}"), format!("must be in (0, 1], got {x}"))),
+                    None => default.ok_or_else(|| f.err(&format!("{key}.{name}"), "missing")),
+                };
+                for extra in r.keys() {
+                    if !["terminal", "to", "emissivity", "view_factor"].contains(&extra.as_str()) {
+                        return Err(f.err(&format!("{key}.{extra}"), "unknown field"));
+                    }
+                }
+                let term = get_s("terminal")?;
+                if !file_terminals.contains(&term) {
+                    return Err(f.err(
+                        &format!("{key}.terminal"),
+                        format!("{} has no terminal '{term}'", path.display()),
+                    ));
+                }
+                let to = get_s("to")?;
+                let to_port = if let Some(&j) = self.names.nodes.get(&to) {
+                    Port::Thermal(j)
+                } else {
+                    return Err(f.err(&format!("{key}.to"), format!("no thermal node '{to}'")));
+                };
+                radiators.push((
+                    term,
+                    to_port,
+                    get_f("emissivity", None)? * get_f("view_factor", Some(1.0))?,
+                    to,
+                ));
+            }
+        }
         let mut index = HashMap::new();
         for node in &lf.nodes {
-            let j = self.add_node(f, format!("{name}.{}", node.name), node.capacitance_j_per_k, t0)?;
+            let j = self.add_node(
+                f,
+                format!("{name}.{}", node.name),
+                node.capacitance_j_per_k,
+                shape,
+                t0,
+            )?;
             index.insert(node.name.clone(), j);
         }
         for (k, l) in lf.links.iter().enumerate() {
@@ -574,10 +792,36 @@ impl LumpFileExpansion<'_> {
             })?;
             let node = index[&tie.node];
             let cname = format!("{name}.tie{k}.{}", tie.terminal);
+            for (term, to_port, eps_f, to) in &radiators {
+                if *term == tie.terminal {
+                    out.push(Box::new(Radiation {
+                        name: format!("{name}.rad{k}.{to}"),
+                        a: Port::Thermal(node),
+                        b: *to_port,
+                        gr_m2: eps_f * tie.area_m2,
+                    }));
+                }
+            }
+            let g_source = match scale_of.get(&tie.terminal) {
+                None => Source::Value(tie.conductance_w_per_k),
+                Some(&sig) => {
+                    self.signals.push(Signal {
+                        name: format!("{cname}.g"),
+                        kind: SignalKind::Gain {
+                            input: sig,
+                            gain: tie.conductance_w_per_k,
+                            offset: 0.0,
+                        },
+                    });
+                    let j = self.signals.len() - 1;
+                    self.names.signals.insert(format!("{cname}.g"), j);
+                    Source::Signal(j)
+                }
+            };
             if let Some(&i) = self.names.lumps.get(target) {
                 // the file's film, or a correlation instead of it (never both)
                 let law = match correlations.get(&tie.terminal).and_then(|v| v.as_table()) {
-                    None => TieLaw::Fixed(Source::Value(tie.conductance_w_per_k)),
+                    None => TieLaw::Fixed(g_source),
                     Some(c) => {
                         let g = |key: &str| {
                             c.get(key)
@@ -614,7 +858,7 @@ impl LumpFileExpansion<'_> {
                     name: cname,
                     a: Port::Thermal(node),
                     b: Port::Thermal(j),
-                    conductance_w_per_k: Source::Value(tie.conductance_w_per_k),
+                    conductance_w_per_k: g_source,
                 }));
             } else {
                 return Err(f.err(
@@ -654,13 +898,15 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
             "node",
             "component",
             "plot",
+            "report",
+            "metric",
         ]
         .contains(&key.as_str())
         {
             return Err(CircuitError::Field {
                 file: file.into(),
                 place: key.clone(),
-                message: "unknown section (known: circuit, simulation, signal, lump, node, component, plot)"
+                message: "unknown section (known: circuit, simulation, signal, lump, node, component, plot, report, metric)"
                     .into(),
             });
         }
@@ -684,6 +930,7 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
         })?
         .scaled(density_scale, cp_scale, k_scale)
         .with_enthalpy_datum(datum);
+    let fluid_range = props.allowed_temperature_k();
     let props: Arc<dyn Fluid> = Arc::new(props);
 
     // simulation settings
@@ -941,6 +1188,7 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
                         c0_j_per_k: c0 * frac,
                         slope_j_per_k2: slope * frac,
                         reference_k: tref,
+                        table: None,
                     }),
                     f.positive("temperature_k", Dimension::TEMPERATURE)?,
                 )
@@ -990,7 +1238,7 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
             };
             added.expand(&mut f, &n, &ty)?
         } else {
-            vec![read_component(&mut f, &n, &ty, &names, &fluid_nodes)?]
+            vec![read_component(&mut f, &n, &ty, &names, &fluid_nodes, base)?]
         };
         f.finish()?;
         for c in expanded {
@@ -1110,13 +1358,43 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
                 .collect::<Vec<_>>(),
             _ => return Err(f.err("variables", "missing: a list of output column names")),
         };
+        let window_s = match (f.opt("from_s", Dimension::TIME)?, f.opt("to_s", Dimension::TIME)?) {
+            (None, None) => None,
+            (a, b) => {
+                let (a, b) = (a.unwrap_or(f64::NEG_INFINITY), b.unwrap_or(f64::INFINITY));
+                if !(b > a) {
+                    return Err(f.err("to_s", format!("must be after from_s ({a} s), got {b} s")));
+                }
+                Some((a, b))
+            }
+        };
+        let time_origin_s = f.opt("time_origin_s", Dimension::TIME)?.unwrap_or(0.0);
+        let x_label = f.string("x_label")?.unwrap_or_else(|| {
+            if time_origin_s == 0.0 {
+                "time (s)".into()
+            } else {
+                format!("time from t = {time_origin_s} s (s)")
+            }
+        });
+        let unit = match f.string("unit")? {
+            None => None,
+            Some(u) => {
+                let parsed = crate::units::parse_unit(&u).map_err(|e| f.err("unit", e.to_string()))?;
+                Some((u, parsed))
+            }
+        };
         f.finish()?;
         plots.push(PlotRequest {
             name,
             title,
             variables: vars,
+            window_s,
+            time_origin_s,
+            x_label,
+            unit,
         });
     }
+    let report = read_report(&root, file, fluid_range, &fluid_nodes, until_s)?;
     let system = System::new(props, fluid_nodes, thermal_nodes, components, signals, settings);
     // plot variables must exist
     let cols = super::run::columns(&system);
@@ -1129,6 +1407,25 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
                     message: format!("no output '{v}'"),
                 });
             }
+            if let Some((u, unit)) = &p.unit {
+                let dim = column_dimension(v);
+                if dim.is_some_and(|d| d != unit.dimension) {
+                    return Err(CircuitError::Field {
+                        file: file.into(),
+                        place: format!("plot '{}'.unit", p.name),
+                        message: format!("'{u}' does not fit the output '{v}'"),
+                    });
+                }
+            }
+        }
+    }
+    for m in &report.metrics {
+        if !cols.contains(&m.variable) {
+            return Err(CircuitError::Field {
+                file: file.into(),
+                place: format!("metric '{}'.variable", m.name),
+                message: format!("no output '{}'", m.variable),
+            });
         }
     }
     Ok(Circuit {
@@ -1137,6 +1434,119 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
         system,
         run,
         plots,
+        report,
+    })
+}
+
+/// The dimension an output column's unit suffix names (`_k`, `_pa`, `_w`, …), if known.
+pub fn column_dimension(column: &str) -> Option<Dimension> {
+    let last = column.rsplit('.').next()?;
+    [
+        ("_kg_per_s", Dimension::MASS_FLOW),
+        ("_m3_per_s", Dimension::VOLUME_FLOW),
+        ("_temperature_k", Dimension::TEMPERATURE),
+        ("temperature_k", Dimension::TEMPERATURE),
+        ("_pa", Dimension::PRESSURE),
+        ("_w", Dimension::POWER),
+        ("_j", Dimension::ENERGY),
+        ("_m3", Dimension::VOLUME),
+    ]
+    .iter()
+    .find(|(suffix, _)| last.ends_with(suffix))
+    .map(|(_, d)| *d)
+}
+
+fn read_report(
+    root: &toml::Table,
+    file: &Path,
+    fluid_range: Option<[f64; 2]>,
+    fluid_nodes: &[FluidNode],
+    until_s: f64,
+) -> Result<ReportSpec, CircuitError> {
+    let empty = toml::Table::new();
+    let rt = root.get("report").and_then(|v| v.as_table()).unwrap_or(&empty);
+    let mut f = Fields::new(file, "report".into(), rt);
+    let lo = f.opt("allowed_min_temperature_k", Dimension::TEMPERATURE)?;
+    let hi = f.opt("allowed_max_temperature_k", Dimension::TEMPERATURE)?;
+    let allowed = match (lo, hi, fluid_range) {
+        (Some(a), Some(b), _) => Some((a, b)),
+        (a, b, Some([fa, fb])) => Some((a.unwrap_or(fa), b.unwrap_or(fb))),
+        (None, None, None) => None,
+        _ => {
+            return Err(f.err(
+                "allowed_min_temperature_k",
+                "give both limits (the fluid has no range)",
+            ))
+        }
+    };
+    if let Some((a, b)) = allowed {
+        if !(b > a) {
+            return Err(f.err(
+                "allowed_max_temperature_k",
+                format!("must be above the minimum {a} K, got {b} K"),
+            ));
+        }
+    }
+    let notes = f.string("notes")?.unwrap_or_default();
+    f.finish()?;
+    let fluid_lumps = fluid_nodes
+        .iter()
+        .filter(|n| !matches!(n.kind, FluidKind::Plenum { .. }))
+        .map(|n| n.name.clone())
+        .collect();
+    let mut metrics = Vec::new();
+    for (i, t) in tables(root, "metric", file)?.iter().enumerate() {
+        let name = t
+            .get("name")
+            .and_then(|v| v.as_str())
+            .map(String::from)
+            .unwrap_or(format!("metric{i}"));
+        let mut f = Fields::new(file, format!("metric '{name}'"), t);
+        let variable = f.req_string("variable")?;
+        let kind = match f.req_string("kind")?.as_str() {
+            "max" => MetricKind::Max,
+            "min" => MetricKind::Min,
+            "mean" => MetricKind::Mean,
+            "final" => MetricKind::Final,
+            "max-abs-deviation" => MetricKind::MaxAbsDeviation,
+            "rise" => MetricKind::Rise,
+            o => {
+                return Err(f.err(
+                    "kind",
+                    format!("'{o}' (known: max, min, mean, final, max-abs-deviation, rise)"),
+                ))
+            }
+        };
+        let from_s = f.opt("from_s", Dimension::TIME)?.unwrap_or(f64::NEG_INFINITY);
+        let to_s = f.opt("to_s", Dimension::TIME)?.unwrap_or(until_s);
+        if !(to_s > from_s) {
+            return Err(f.err("to_s", format!("must be after from_s ({from_s} s), got {to_s} s")));
+        }
+        let reference = match kind {
+            MetricKind::MaxAbsDeviation => f.req("reference", Dimension::NONE)?,
+            _ => 0.0,
+        };
+        let limit_max = f.opt("limit_max", Dimension::NONE)?;
+        let limit_min = f.opt("limit_min", Dimension::NONE)?;
+        let description = f.string("description")?.unwrap_or_default();
+        f.finish()?;
+        metrics.push(Metric {
+            name,
+            variable,
+            kind,
+            from_s,
+            to_s,
+            reference,
+            limit_max,
+            limit_min,
+            description,
+        });
+    }
+    Ok(ReportSpec {
+        allowed_temperature_k: allowed,
+        fluid_lumps,
+        metrics,
+        notes,
     })
 }
 
@@ -1354,6 +1764,7 @@ fn read_component(
     ty: &str,
     names: &Names,
     lumps: &[FluidNode],
+    base: &Path,
 ) -> Result<Box<dyn Component>, CircuitError> {
     let n = name.to_string();
     Ok(match ty {
@@ -1582,40 +1993,75 @@ fn read_component(
             let x = f
                 .source("displacement_fraction", Dimension::NONE, names)?
                 .unwrap_or(Source::Value(1.0));
-            let leakage = match f.string("leakage")?.as_deref() {
-                None | Some("none") => Leakage::None,
-                Some("wilson") => Leakage::Wilson {
-                    laminar: f.non_negative("leakage_laminar_coefficient", Dimension::NONE, None)?,
-                    speed: f.non_negative("leakage_speed_coefficient", Dimension::NONE, Some(0.0))?,
-                },
-                Some("power-law") => Leakage::PowerLaw {
-                    reference_flow_m3_per_s: f
-                        .positive("case_drain_reference_flow_m3_per_s", Dimension::VOLUME_FLOW)?,
-                    reference_temperature_k: f
-                        .positive("case_drain_reference_temperature_k", Dimension::TEMPERATURE)?,
-                    exponent: f.req("case_drain_exponent", Dimension::NONE)?,
-                    discharge_coefficient: f.non_negative(
-                        "case_drain_discharge_coefficient",
-                        Dimension::NONE,
-                        Some(0.0),
-                    )?,
-                    discharge_reference_m3_per_s: f
-                        .opt("case_drain_discharge_reference_m3_per_s", Dimension::VOLUME_FLOW)?
-                        .unwrap_or(1.0),
-                },
-                Some("efficiency") => {
-                    let e = f.positive("volumetric_efficiency", Dimension::NONE)?;
-                    if e > 1.0 {
-                        return Err(f.err("volumetric_efficiency", format!("must be <= 1, got {e}")));
-                    }
-                    Leakage::Efficiency(e)
+            // the case-drain law fitted by `lumpkit fit case-drain` (PHYSICS.md 7.4), by reference
+            let drain = match f.string("case_drain_file")? {
+                None => None,
+                Some(rel) => {
+                    let path = base.join(&rel);
+                    let fr = crate::lumpfile::LumpFragment::read(&path)
+                        .map_err(|e| f.err("case_drain_file", e.to_string()))?;
+                    let law = fr.case_drain.ok_or_else(|| {
+                        f.err(
+                            "case_drain_file",
+                            format!("{} has no [case_drain] law", path.display()),
+                        )
+                    })?;
+                    Some(law)
                 }
-                Some(o) => {
+            };
+            let leakage_kind = f.string("leakage")?;
+            let leakage = match (leakage_kind.as_deref(), &drain) {
+                (None | Some("power-law"), Some(law)) => Leakage::PowerLaw {
+                    reference_flow_m3_per_s: law.reference_flow_m3_per_s,
+                    reference_temperature_k: law.reference_temperature_k,
+                    exponent: law.exponent,
+                    discharge_coefficient: law.discharge_flow_coefficient,
+                    discharge_reference_m3_per_s: law.max_discharge_flow_m3_per_s.unwrap_or(1.0),
+                    reference_pressure_pa: f.opt("case_drain_reference_pressure_pa", Dimension::PRESSURE)?,
+                },
+                (Some(o), Some(_)) => {
                     return Err(f.err(
                         "leakage",
-                        format!("'{o}' (known: none, wilson, power-law, efficiency)"),
+                        format!("'{o}' conflicts with case_drain_file (a power law)"),
                     ))
                 }
+                (k, None) => match k {
+                    None | Some("none") => Leakage::None,
+                    Some("wilson") => Leakage::Wilson {
+                        laminar: f.non_negative("leakage_laminar_coefficient", Dimension::NONE, None)?,
+                        speed: f.non_negative("leakage_speed_coefficient", Dimension::NONE, Some(0.0))?,
+                    },
+                    Some("power-law") => Leakage::PowerLaw {
+                        reference_flow_m3_per_s: f
+                            .positive("case_drain_reference_flow_m3_per_s", Dimension::VOLUME_FLOW)?,
+                        reference_temperature_k: f
+                            .positive("case_drain_reference_temperature_k", Dimension::TEMPERATURE)?,
+                        exponent: f.req("case_drain_exponent", Dimension::NONE)?,
+                        discharge_coefficient: f.non_negative(
+                            "case_drain_discharge_coefficient",
+                            Dimension::NONE,
+                            Some(0.0),
+                        )?,
+                        discharge_reference_m3_per_s: f
+                            .opt("case_drain_discharge_reference_m3_per_s", Dimension::VOLUME_FLOW)?
+                            .unwrap_or(1.0),
+                        reference_pressure_pa: f
+                            .opt("case_drain_reference_pressure_pa", Dimension::PRESSURE)?,
+                    },
+                    Some("efficiency") => {
+                        let e = f.positive("volumetric_efficiency", Dimension::NONE)?;
+                        if e > 1.0 {
+                            return Err(f.err("volumetric_efficiency", format!("must be <= 1, got {e}")));
+                        }
+                        Leakage::Efficiency(e)
+                    }
+                    Some(o) => {
+                        return Err(f.err(
+                            "leakage",
+                            format!("'{o}' (known: none, wilson, power-law, efficiency)"),
+                        ))
+                    }
+                },
             };
             let torque_loss = match f.string("torque_loss")?.as_deref() {
                 None | Some("none") => TorqueLoss::None,
@@ -1641,7 +2087,10 @@ fn read_component(
             ) {
                 (Some(x), None) => CaseHeat::Fraction(x),
                 (None, Some(s)) => CaseHeat::ShareOfTotal(s),
-                (None, None) => CaseHeat::Fraction(0.0),
+                (None, None) => match drain.as_ref().and_then(|l| l.loss_heat_share) {
+                    Some(s) => CaseHeat::ShareOfTotal(s),
+                    None => CaseHeat::Fraction(0.0),
+                },
                 _ => {
                     return Err(f.err(
                         "case_heat_fraction",
@@ -1658,8 +2107,16 @@ fn read_component(
             if case.is_none() && share > 0.0 {
                 return Err(f.err("case", "a loss-heat share to the case needs a case lump"));
             }
+            let compensator = match f.opt("compensator_pressure_pa", Dimension::PRESSURE)? {
+                None => None,
+                Some(p) => Some(Compensator {
+                    pressure_pa: p,
+                    band_pa: f.positive("compensator_band_pa", Dimension::PRESSURE)?,
+                }),
+            };
             Box::new(Pump {
                 name: n,
+                compensator,
                 inlet,
                 outlet,
                 case,

@@ -166,6 +166,11 @@ pub struct LinearLiquid {
 }
 
 impl LinearLiquid {
+    /// The service temperature range of the fluid table (K), if it gives one.
+    pub fn allowed_temperature_k(&self) -> Option<[f64; 2]> {
+        self.data.allowed_temperature_k()
+    }
+
     /// A fluid of the built-in table (`hlp32`, `mil-prf-83282`, `mil-prf-5606`).
     pub fn builtin(name: &str) -> Result<Self, FileError> {
         let data = FluidData::builtin(name)?;

@@ -2,6 +2,7 @@
 //! SVG) and a Markdown summary; and the JSON summary `lumpkit simulate --json` prints. Every
 //! file is written atomically (write, then rename).
 
+use super::circuit::{Circuit, Metric, MetricKind, ReportSpec};
 use super::run::RunResult;
 use crate::io::write_atomic;
 use crate::plot::{LineChart, Series};
@@ -22,6 +23,59 @@ pub fn variable_summary(r: &RunResult) -> serde_json::Map<String, Value> {
         m.insert(name.clone(), json!({"min": lo, "max": hi, "final": fin}));
     }
     m
+}
+
+/// The value of a metric over its window of the output rows (NaN if the window holds none).
+pub fn metric_value(m: &Metric, r: &RunResult) -> f64 {
+    let Some(k) = r.column(&m.variable) else {
+        return f64::NAN;
+    };
+    let pts: Vec<(f64, f64)> = r
+        .rows
+        .iter()
+        .filter(|row| row[0] >= m.from_s - 1e-9 && row[0] <= m.to_s + 1e-9)
+        .map(|row| (row[0], row[k]))
+        .collect();
+    let Some(&(t_first, first)) = pts.first() else {
+        return f64::NAN;
+    };
+    let max = pts.iter().map(|p| p.1).fold(f64::NEG_INFINITY, f64::max);
+    match m.kind {
+        MetricKind::Max => max,
+        MetricKind::Min => pts.iter().map(|p| p.1).fold(f64::INFINITY, f64::min),
+        MetricKind::Final => pts[pts.len() - 1].1,
+        MetricKind::Rise => max - first,
+        MetricKind::MaxAbsDeviation => pts.iter().map(|p| (p.1 - m.reference).abs()).fold(0.0, f64::max),
+        MetricKind::Mean => {
+            let span = pts[pts.len() - 1].0 - t_first;
+            if span <= 0.0 {
+                return first;
+            }
+            pts.windows(2)
+                .map(|w| 0.5 * (w[0].1 + w[1].1) * (w[1].0 - w[0].0))
+                .sum::<f64>()
+                / span
+        }
+    }
+}
+
+/// Whether a metric value lies inside its limits.
+pub fn metric_passes(m: &Metric, v: f64) -> bool {
+    v.is_finite() && m.limit_max.is_none_or(|hi| v <= hi) && m.limit_min.is_none_or(|lo| v >= lo)
+}
+
+/// The metrics of a run, by name.
+pub fn metrics_json(spec: &ReportSpec, r: &RunResult) -> serde_json::Map<String, Value> {
+    let mut out = serde_json::Map::new();
+    for m in &spec.metrics {
+        let v = metric_value(m, r);
+        out.insert(
+            m.name.clone(),
+            json!({"variable": m.variable, "value": v, "passes": metric_passes(m, v),
+                   "limit_min": m.limit_min, "limit_max": m.limit_max}),
+        );
+    }
+    out
 }
 
 /// The JSON summary of a run.
@@ -59,14 +113,8 @@ pub fn write_csv(path: &Path, r: &RunResult) -> std::io::Result<()> {
 }
 
 /// Write everything a run produces into `out` (and plots into `plot_dir`). Returns the files.
-pub fn write_all(
-    out: &Path,
-    plot_dir: &Path,
-    name: &str,
-    circuit_file: &Path,
-    plots: &[super::circuit::PlotRequest],
-    r: &RunResult,
-) -> Result<Vec<PathBuf>, String> {
+pub fn write_all(out: &Path, plot_dir: &Path, c: &Circuit, r: &RunResult) -> Result<Vec<PathBuf>, String> {
+    let (name, circuit_file, plots) = (&c.name, &c.file, &c.plots);
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut files = Vec::new();
     let csv = out.join("results.csv");
@@ -82,31 +130,42 @@ pub fn write_all(
     crate::io::write_string_atomic(&ledger, &text).map_err(|e| format!("{}: {e}", ledger.display()))?;
     files.push(ledger);
     let summary = out.join("summary.json");
-    let text = serde_json::to_string_pretty(&summary_json(name, r)).map_err(|e| e.to_string())?;
+    let mut sj = summary_json(name, r);
+    sj["metrics"] = Value::Object(metrics_json(&c.report, r));
+    let text = serde_json::to_string_pretty(&sj).map_err(|e| e.to_string())?;
     crate::io::write_string_atomic(&summary, &text).map_err(|e| format!("{}: {e}", summary.display()))?;
     files.push(summary);
     for p in plots {
         let mut series = Vec::new();
-        let t: Vec<f64> = r.rows.iter().map(|row| row[0]).collect();
+        let (lo, hi) = p.window_s.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+        let rows: Vec<&Vec<f64>> = r.rows.iter().filter(|row| row[0] >= lo && row[0] <= hi).collect();
         for v in &p.variables {
-            if let Some(col) = r.series(v) {
+            if let Some(k) = r.column(v) {
+                let to_unit = |x: f64| p.unit.as_ref().map_or(x, |(_, u)| u.from_si(x));
                 series.push(Series {
                     label: v.clone(),
-                    points: t.iter().copied().zip(col).collect(),
+                    points: rows
+                        .iter()
+                        .map(|row| (row[0] - p.time_origin_s, to_unit(row[k])))
+                        .collect(),
                     markers: false,
                     color: None,
                 });
             }
         }
-        let unit = p
-            .variables
-            .first()
-            .and_then(|v| v.rsplit('.').next())
-            .unwrap_or("");
+        let unit = match &p.unit {
+            Some((u, _)) => u.clone(),
+            None => p
+                .variables
+                .first()
+                .and_then(|v| v.rsplit('.').next())
+                .unwrap_or("")
+                .to_string(),
+        };
         let chart = LineChart {
             title: p.title.clone(),
-            x_label: "time (s)".into(),
-            y_label: unit.to_string(),
+            x_label: p.x_label.clone(),
+            y_label: unit,
             series,
             log_x: false,
         };
@@ -114,14 +173,14 @@ pub fn write_all(
         files.extend(written);
     }
     let md = out.join("summary.md");
-    crate::io::write_string_atomic(&md, &markdown(name, circuit_file, r))
+    crate::io::write_string_atomic(&md, &markdown(name, circuit_file, &c.report, r))
         .map_err(|e| format!("{}: {e}", md.display()))?;
     files.push(md);
     Ok(files)
 }
 
 /// The Markdown summary: run figures, ledger, extreme temperatures and pressures of every lump.
-pub fn markdown(name: &str, circuit_file: &Path, r: &RunResult) -> String {
+pub fn markdown(name: &str, circuit_file: &Path, spec: &ReportSpec, r: &RunResult) -> String {
     let l = &r.ledger;
     let mut s = format!(
         "# {name}\n\nCircuit file: `{}`. lumpkit {}.\n\n",
@@ -165,6 +224,64 @@ pub fn markdown(name: &str, circuit_file: &Path, r: &RunResult) -> String {
     }
     for w in &r.warnings {
         s += &format!("\n**Warning:** {w}\n");
+    }
+    if !spec.metrics.is_empty() {
+        s += "\n## Metrics\n\n| metric | value | limits | | what it shows |\n|---|---|---|---|---|\n";
+        for m in &spec.metrics {
+            let v = metric_value(m, r);
+            let lim = match (m.limit_min, m.limit_max) {
+                (None, None) => String::new(),
+                (a, b) => format!(
+                    "{} … {}",
+                    a.map_or("".into(), |x| format!("{x}")),
+                    b.map_or("".into(), |x| format!("{x}"))
+                ),
+            };
+            let ok = if m.limit_min.is_none() && m.limit_max.is_none() {
+                ""
+            } else if metric_passes(m, v) {
+                "pass"
+            } else {
+                "**FAIL**"
+            };
+            s += &format!("| {} | {v:.6} | {lim} | {ok} | {} |\n", m.name, m.description);
+        }
+    }
+    if let Some((lo, hi)) = spec.allowed_temperature_k {
+        s += &format!(
+            "\n## Fluid temperatures against the service range {lo:.2} K … {hi:.2} K ({:.1} °C … {:.1} °C)\n\n| lump | min (K) | max (K) | margin to min (K) | margin to max (K) | |\n|---|---|---|---|---|---|\n",
+            lo - 273.15,
+            hi - 273.15
+        );
+        let summary = variable_summary(r);
+        let mut worst = (f64::INFINITY, String::new());
+        for lump in &spec.fluid_lumps {
+            let Some(v) = summary.get(&format!("{lump}.temperature_k")) else {
+                continue;
+            };
+            let (tmin, tmax) = (
+                v["min"].as_f64().unwrap_or(f64::NAN),
+                v["max"].as_f64().unwrap_or(f64::NAN),
+            );
+            let (m_lo, m_hi) = (tmin - lo, hi - tmax);
+            if m_lo.min(m_hi) < worst.0 {
+                worst = (m_lo.min(m_hi), lump.clone());
+            }
+            let ok = if m_lo >= 0.0 && m_hi >= 0.0 {
+                "in range"
+            } else {
+                "**OUT OF RANGE**"
+            };
+            s += &format!("| {lump} | {tmin:.3} | {tmax:.3} | {m_lo:.3} | {m_hi:.3} | {ok} |\n");
+        }
+        if worst.0.is_finite() {
+            s += &format!("\nSmallest margin: {:.3} K ({}).\n", worst.0, worst.1);
+        }
+    }
+    if !spec.notes.is_empty() {
+        s += "\n";
+        s += &spec.notes;
+        s += "\n";
     }
     s += "\n## Extremes\n\n| variable | min | max | final |\n|---|---|---|---|\n";
     for (name, v) in variable_summary(r) {

@@ -128,8 +128,11 @@ pub struct FluidNode {
     pub first_state: usize,
 }
 
-/// Temperature law of a diffusion node: `C(T) = c0 + slope (T − T_ref)`.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Temperature law of a diffusion node: `C(T) = c0 + slope (T − T_ref)`, or a piecewise-linear
+/// table `C(T_i) = C_i` (constant beyond its ends) such as a lump file's `C_ref c(T)/c(T_ref)`.
+/// The node's unknown is its stored energy `E(T) = ∫_0^T C dT'`, so the energy balance is linear
+/// in the unknowns whatever C(T) does (PHYSICS.md 1.6).
+#[derive(Debug, Clone, PartialEq)]
 pub struct Capacitance {
     /// c0 (J/K).
     pub c0_j_per_k: f64,
@@ -137,6 +140,90 @@ pub struct Capacitance {
     pub slope_j_per_k2: f64,
     /// T_ref (K).
     pub reference_k: f64,
+    /// A table instead of the linear law.
+    pub table: Option<std::sync::Arc<CapacitanceTable>>,
+}
+
+/// A piecewise-linear C(T) with the energies at its points precomputed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CapacitanceTable {
+    t_k: Vec<f64>,
+    c_j_per_k: Vec<f64>,
+    /// E(T_i) = C_0 T_0 + ∫_{T_0}^{T_i} C dT (C constant below T_0).
+    e_j: Vec<f64>,
+}
+
+impl CapacitanceTable {
+    /// From points with increasing T and C > 0 (checked: the error says which point is wrong).
+    pub fn new(t_k: Vec<f64>, c_j_per_k: Vec<f64>) -> Result<Self, String> {
+        if t_k.is_empty() || t_k.len() != c_j_per_k.len() {
+            return Err(format!(
+                "need as many capacitances as temperatures, and at least one (got {} and {})",
+                t_k.len(),
+                c_j_per_k.len()
+            ));
+        }
+        for i in 0..t_k.len() {
+            if !(c_j_per_k[i] > 0.0 && c_j_per_k[i].is_finite()) {
+                return Err(format!(
+                    "C = {} J/K at T = {} K must be > 0",
+                    c_j_per_k[i], t_k[i]
+                ));
+            }
+            if i > 0 && !(t_k[i] > t_k[i - 1]) {
+                return Err(format!(
+                    "temperatures must increase: {} K after {} K",
+                    t_k[i],
+                    t_k[i - 1]
+                ));
+            }
+        }
+        let mut e_j = vec![c_j_per_k[0] * t_k[0]];
+        for i in 1..t_k.len() {
+            let de = 0.5 * (c_j_per_k[i] + c_j_per_k[i - 1]) * (t_k[i] - t_k[i - 1]);
+            e_j.push(e_j[i - 1] + de);
+        }
+        Ok(Self { t_k, c_j_per_k, e_j })
+    }
+    fn at(&self, t: f64) -> f64 {
+        let n = self.t_k.len();
+        if t <= self.t_k[0] {
+            return self.c_j_per_k[0];
+        }
+        if t >= self.t_k[n - 1] {
+            return self.c_j_per_k[n - 1];
+        }
+        let i = self.t_k.partition_point(|&x| x <= t) - 1;
+        let w = (t - self.t_k[i]) / (self.t_k[i + 1] - self.t_k[i]);
+        self.c_j_per_k[i] + w * (self.c_j_per_k[i + 1] - self.c_j_per_k[i])
+    }
+    fn energy(&self, t: f64) -> f64 {
+        let n = self.t_k.len();
+        if t <= self.t_k[0] {
+            return self.c_j_per_k[0] * t;
+        }
+        if t >= self.t_k[n - 1] {
+            return self.e_j[n - 1] + self.c_j_per_k[n - 1] * (t - self.t_k[n - 1]);
+        }
+        let i = self.t_k.partition_point(|&x| x <= t) - 1;
+        self.e_j[i] + 0.5 * (self.c_j_per_k[i] + self.at(t)) * (t - self.t_k[i])
+    }
+    fn temperature(&self, e: f64) -> f64 {
+        let n = self.t_k.len();
+        if e <= self.e_j[0] {
+            return e / self.c_j_per_k[0];
+        }
+        if e >= self.e_j[n - 1] {
+            return self.t_k[n - 1] + (e - self.e_j[n - 1]) / self.c_j_per_k[n - 1];
+        }
+        let i = self.e_j.partition_point(|&x| x <= e) - 1;
+        // E − E_i = C_i x + a x²/2 with a = dC/dT on the segment: the stable root
+        let a = (self.c_j_per_k[i + 1] - self.c_j_per_k[i]) / (self.t_k[i + 1] - self.t_k[i]);
+        let b = self.c_j_per_k[i];
+        let de = e - self.e_j[i];
+        let disc = (b * b + 2.0 * a * de).max(0.0);
+        self.t_k[i] + 2.0 * de / (b + disc.sqrt())
+    }
 }
 
 impl Capacitance {
@@ -146,19 +233,38 @@ impl Capacitance {
             c0_j_per_k: c,
             slope_j_per_k2: 0.0,
             reference_k: 0.0,
+            table: None,
+        }
+    }
+    /// From a table.
+    pub fn table(table: CapacitanceTable) -> Self {
+        Self {
+            c0_j_per_k: 0.0,
+            slope_j_per_k2: 0.0,
+            reference_k: 0.0,
+            table: Some(std::sync::Arc::new(table)),
         }
     }
     /// C at T.
     pub fn at(&self, t: f64) -> f64 {
+        if let Some(tab) = &self.table {
+            return tab.at(t);
+        }
         self.c0_j_per_k + self.slope_j_per_k2 * (t - self.reference_k)
     }
     /// Stored energy `E(T) = ∫_0^T C dT'` (J).
     pub fn energy(&self, t: f64) -> f64 {
+        if let Some(tab) = &self.table {
+            return tab.energy(t);
+        }
         let r = self.reference_k;
         self.c0_j_per_k * t + 0.5 * self.slope_j_per_k2 * ((t - r) * (t - r) - r * r)
     }
     /// T with stored energy E.
     pub fn temperature(&self, e: f64) -> f64 {
+        if let Some(tab) = &self.table {
+            return tab.temperature(e);
+        }
         if self.slope_j_per_k2 == 0.0 {
             return e / self.c0_j_per_k;
         }
@@ -1484,7 +1590,7 @@ impl OdeSystem for System {
             }
         }
         for node in &self.thermal_nodes {
-            if let ThermalKind::Diffusion(c) = node.kind {
+            if let ThermalKind::Diffusion(c) = &node.kind {
                 let s = node.first_state;
                 let t = c.temperature(y[s]);
                 scale[s] = c.at(t).abs() * (self.settings.atol_temperature_k + rtol * t.abs());
@@ -1500,5 +1606,39 @@ impl OdeSystem for System {
         let r = self.evaluate(t, y, &mut f, Some(g), None);
         self.quad_scratch = f;
         r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Capacitance, CapacitanceTable};
+
+    /// A table through points of a linear law is that law (the two have closed forms of their
+    /// own), and E(T) and T(E) invert each other inside, below and above the table.
+    #[test]
+    fn capacitance_table_matches_linear_law_and_inverts() {
+        let lin = Capacitance {
+            c0_j_per_k: 400.0,
+            slope_j_per_k2: 2.0,
+            reference_k: 100.0,
+            table: None,
+        };
+        let ts = vec![100.0, 150.0, 250.0, 300.0];
+        let tab = Capacitance::table(
+            CapacitanceTable::new(ts.clone(), ts.iter().map(|&t| lin.at(t)).collect()).unwrap(),
+        );
+        for t in [100.0, 120.0, 151.0, 249.0, 299.9] {
+            assert!((tab.at(t) - lin.at(t)).abs() < 1e-9, "C at {t}");
+            // energies agree up to the constant below the table (C held at C(100 K) below it)
+            let de_tab = tab.energy(t) - tab.energy(100.0);
+            let de_lin = lin.energy(t) - lin.energy(100.0);
+            assert!((de_tab - de_lin).abs() < 1e-9 * de_lin.abs().max(1.0), "E at {t}");
+        }
+        for t in [40.0, 100.0, 133.3, 250.0, 277.7, 300.0, 420.0] {
+            let back = tab.temperature(tab.energy(t));
+            assert!((back - t).abs() < 1e-10, "T(E(T)) at {t}: {back}");
+        }
+        assert!(CapacitanceTable::new(vec![1.0, 1.0], vec![1.0, 2.0]).is_err());
+        assert!(CapacitanceTable::new(vec![1.0, 2.0], vec![1.0, 0.0]).is_err());
     }
 }

@@ -22,7 +22,10 @@
 //! (T of CV I, absolute), or a volumetric efficiency `Q_s = (1 − η_v) |Q_geo|`.
 //! Torque loss: Wilson `C_v μ |ω| V_d/2π + C_f |Δp| V_d/2π + M_c`, or a hydro-mechanical
 //! efficiency (`M_loss = |M_ideal| (1/η − 1)` pumping, `|M_ideal| (1 − η)` motoring).
-//! Without a case port the leakage returns to the inlet.
+//! Without a case port the leakage returns to the inlet. The power law may scale with the
+//! pressure across the clearances, `(p_high − p_case)/Δp_ref` (`case_drain_reference_pressure_pa`),
+//! so that a stopped pump does not drain; a pressure compensator scales the stroke x by a
+//! smoothstep from 1 at `p_c` to 0 at `p_c + band` (the TPA pump of [T] holds 3250 psi).
 
 use crate::network::bdf::EvalError;
 use crate::network::port::Port;
@@ -54,6 +57,9 @@ pub enum Leakage {
         discharge_coefficient: f64,
         /// Q_d,max (m³/s).
         discharge_reference_m3_per_s: f64,
+        /// Δp at which the law holds (Pa): the flow scales with `(p_high − p_case)/Δp_ref`
+        /// (laminar clearances), so a stopped or unloaded pump leaks nothing. None: no scaling.
+        reference_pressure_pa: Option<f64>,
     },
     /// Q_s = (1 − η_v)|Q_geo|.
     Efficiency(f64),
@@ -86,6 +92,16 @@ pub enum CaseHeat {
     ShareOfTotal(f64),
 }
 
+/// Pressure compensator of a variable pump: full stroke below `p_c`, none at `p_c + band`
+/// (a smoothstep between), so the pump delivers what the circuit takes at about `p_c`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Compensator {
+    /// Setting p_c (Pa abs).
+    pub pressure_pa: f64,
+    /// Band over which the stroke goes from full to zero (Pa).
+    pub band_pa: f64,
+}
+
 /// A pump or motor.
 #[derive(Debug, Clone)]
 pub struct Pump {
@@ -109,6 +125,8 @@ pub struct Pump {
     pub torque_loss: TorqueLoss,
     /// Loss heat to the case.
     pub case_heat: CaseHeat,
+    /// Pressure compensator (variable pumps).
+    pub compensator: Option<Compensator>,
 }
 
 impl Component for Pump {
@@ -130,9 +148,13 @@ impl Component for Pump {
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let w = super::value(self.speed_rad_per_s, ctx.signals);
-        let x = super::value(self.displacement_fraction, ctx.signals);
+        let mut x = super::value(self.displacement_fraction, ctx.signals);
         let vd = self.displacement_m3_per_rev / (2.0 * PI);
         let (inl, out) = (ctx.fluid[self.inlet], ctx.fluid[self.outlet]);
+        if let Some(c) = self.compensator {
+            let u = ((c.pressure_pa + c.band_pa - out.p) / c.band_pa).clamp(0.0, 1.0);
+            x *= u * u * (3.0 - 2.0 * u);
+        }
         let q_geo = x * vd * w;
         let rho_up = if q_geo >= 0.0 { inl.rho } else { out.rho };
         let dp = out.p - inl.p;
@@ -151,9 +173,18 @@ impl Component for Pump {
                 exponent,
                 discharge_coefficient,
                 discharge_reference_m3_per_s,
+                reference_pressure_pa,
             } => {
                 let qd = q_geo_abs;
+                let load = match reference_pressure_pa {
+                    None => 1.0,
+                    Some(p_ref) => {
+                        let p_low = self.case.map_or(inl.p.min(out.p), |c| ctx.fluid[c].p);
+                        (out.p.max(inl.p) - p_low).max(0.0) / p_ref
+                    }
+                };
                 reference_flow_m3_per_s
+                    * load
                     * (out.t / reference_temperature_k).powf(*exponent)
                     * (1.0 + discharge_coefficient * qd / discharge_reference_m3_per_s)
             }
