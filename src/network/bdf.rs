@@ -27,6 +27,9 @@ use faer::sparse::linalg::solvers::{Lu as SparseLu, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
 use faer::Mat;
 
+/// Newton corrections below this share of the tolerance count as converged even when they stop
+/// shrinking (round-off floor).
+const NEWTON_FLOOR: f64 = 0.05;
 /// Highest BDF order.
 pub const MAX_ORDER: usize = 5;
 const NEWTON_MAX_ITER: usize = 4;
@@ -150,7 +153,11 @@ impl Jacobian {
         let mut col_ptr = vec![0usize];
         let mut rows = Vec::new();
         for j in 0..n {
-            let mut col: Vec<usize> = pattern[j].iter().copied().filter(|&r| r < n).collect();
+            let mut col: Vec<usize> = if dense_debug() {
+                (0..n).collect()
+            } else {
+                pattern[j].iter().copied().filter(|&r| r < n).collect()
+            };
             col.push(j);
             col.sort_unstable();
             col.dedup();
@@ -642,7 +649,30 @@ impl Bdf {
                     self.solve(rhs);
                     let dy_norm = rms(rhs, scale);
                     let rate = dy_norm_old.map(|o| dy_norm / o);
+                    if debug_steps() {
+                        let mut v: Vec<(usize, f64)> = rhs
+                            .iter()
+                            .zip(scale.iter())
+                            .map(|(d, s)| (d / s).abs())
+                            .enumerate()
+                            .collect();
+                        v.sort_by(|a, b| b.1.total_cmp(&a.1));
+                        v.truncate(4);
+                        eprintln!(
+                            "bdf   newton {k}: |dy| = {dy_norm:.3e} (tol {newton_tol:.3e}, fresh J {}) top {v:?}",
+                            self.jac_current
+                        );
+                    }
                     if let Some(r) = rate {
+                        // a correction far below the tolerance that no longer shrinks has reached
+                        // the round-off floor of the residual (a stiff liquid's pressure from its
+                        // mass loses ~K/p of the digits): converged, not diverging
+                        if r >= 1.0 && dy_norm < NEWTON_FLOOR * newton_tol {
+                            y.iter_mut().zip(rhs.iter()).for_each(|(a, b)| *a += b);
+                            dsum.iter_mut().zip(rhs.iter()).for_each(|(a, b)| *a += b);
+                            converged = true;
+                            break;
+                        }
                         if r >= 1.0 || r.powi((NEWTON_MAX_ITER - k) as i32) / (1.0 - r) * dy_norm > newton_tol
                         {
                             break;
@@ -672,6 +702,17 @@ impl Bdf {
                 eval_failed = None;
             }
             if !converged {
+                if debug_steps() {
+                    let (imax, emax) = rhs
+                        .iter()
+                        .zip(scale.iter())
+                        .map(|(d, s)| (d / s).abs())
+                        .enumerate()
+                        .fold((0, 0.0), |a, (i, e)| if e > a.1 { (i, e) } else { a });
+                    eprintln!(
+                        "bdf newton failure t={t_new:.6e} h={h:.3e} k={order} after {n_iter} iterations, largest last correction: unknown {imax} ({emax:.3e})"
+                    );
+                }
                 self.stats.rejected_steps += 1;
                 self.stats.newton_failures += 1;
                 let factor = 0.5;
@@ -690,6 +731,17 @@ impl Bdf {
             system.error_scale(y, rtol, scale);
             let ec = self.error_const[order];
             let error_norm = ec * rms(dsum, scale);
+            if debug_steps() {
+                let (imax, emax) = dsum
+                    .iter()
+                    .zip(scale.iter())
+                    .map(|(d, s)| (d / s).abs())
+                    .enumerate()
+                    .fold((0, 0.0), |a, (i, e)| if e > a.1 { (i, e) } else { a });
+                eprintln!(
+                    "bdf step t={t_new:.6e} h={h:.3e} k={order} newton={n_iter} err={error_norm:.3e} worst unknown {imax} ({emax:.3e})"
+                );
+            }
             if error_norm > 1.0 {
                 self.stats.rejected_steps += 1;
                 let factor = MIN_FACTOR.max(safety * error_norm.powf(-1.0 / (order as f64 + 1.0)));
@@ -786,4 +838,16 @@ impl Bdf {
     pub fn last_step_start(&self) -> Option<f64> {
         self.last.map(|(t0, _, _)| t0)
     }
+}
+
+/// `LUMPKIT_DEBUG_BDF=steps` prints every step with its worst unknown (for tuning a circuit).
+fn debug_steps() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var("LUMPKIT_DEBUG_BDF").is_ok_and(|v| v == "steps"))
+}
+
+/// `LUMPKIT_DEBUG_BDF=dense` evaluates the full Jacobian column by column (checks a pattern).
+fn dense_debug() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var("LUMPKIT_DEBUG_BDF").is_ok_and(|v| v == "dense"))
 }

@@ -351,6 +351,28 @@ impl<'a> Fields<'a> {
             .ok_or_else(|| self.err(key, "missing (physical parameters have no default)"))
     }
 
+    /// One lump name or a list of them.
+    fn lumps(&mut self, key: &str, names: &Names) -> Result<Vec<usize>, CircuitError> {
+        match self.raw(key) {
+            Some(toml::Value::Array(a)) if !a.is_empty() => {
+                let a = a.clone();
+                a.iter()
+                    .enumerate()
+                    .map(|(i, v)| {
+                        let s = v
+                            .as_str()
+                            .ok_or_else(|| self.err(&format!("{key}[{i}]"), "expected a lump name"))?;
+                        names.lumps.get(s).copied().ok_or_else(|| {
+                            self.err(&format!("{key}[{i}]"), format!("dangling port: no lump '{s}'"))
+                        })
+                    })
+                    .collect()
+            }
+            Some(toml::Value::Array(_)) => Err(self.err(key, "an empty list")),
+            _ => Ok(vec![self.lump(key, names)?]),
+        }
+    }
+
     fn lump(&mut self, key: &str, names: &Names) -> Result<usize, CircuitError> {
         let s = self.req_string(key)?;
         names.lumps.get(&s).copied().ok_or_else(|| {
@@ -482,6 +504,15 @@ pub const COMPONENT_TYPES: &[&str] = &[
     "effective-mass",
 ];
 
+/// `name.state.tie`, or `name.state.tie<i>` when the mass is shared by several lumps.
+fn tie_name(name: &str, state: &str, i: usize, n: usize) -> String {
+    if n == 1 {
+        format!("{name}.{state}.tie")
+    } else {
+        format!("{name}.{state}.tie{i}")
+    }
+}
+
 /// Expansion of a `lump-file` or `effective-mass` component into thermal nodes, conductors and
 /// ties (a multi-node component enters a circuit by reference to its file).
 struct LumpFileExpansion<'a> {
@@ -519,6 +550,21 @@ impl LumpFileExpansion<'_> {
         self.thermal_nodes.push(ThermalNode {
             name: name.clone(),
             kind: ThermalKind::Diffusion(cap),
+            initial_k: t0,
+            first_state: 0,
+        });
+        let j = self.thermal_nodes.len() - 1;
+        self.names.nodes.insert(name, j);
+        Ok(j)
+    }
+
+    fn add_arithmetic(&mut self, f: &Fields, name: String, t0: f64) -> Result<usize, CircuitError> {
+        if self.names.nodes.contains_key(&name) || self.names.lumps.contains_key(&name) {
+            return Err(f.err("", format!("the node '{name}' it creates already exists")));
+        }
+        self.thermal_nodes.push(ThermalNode {
+            name: name.clone(),
+            kind: ThermalKind::Arithmetic,
             initial_k: t0,
             first_state: 0,
         });
@@ -572,7 +618,14 @@ impl LumpFileExpansion<'_> {
             // PHYSICS.md 6.4 item 4: the static mass always tied to the lump; the extra mass of
             // the moving state tied only while `moving` (0…1) is on, so it keeps its own
             // temperature (and energy) while the actuator is still.
-            let lump = f.lump("lump", self.names)?;
+            // one lump, or several that share the mass equally (a tandem actuator fed by two
+            // circuits); the moving state's extra mass may sit on other lumps (the cylinder path)
+            let lumps = f.lumps("lump", self.names)?;
+            let moving_lumps = if f.has("moving_lump") {
+                f.lumps("moving_lump", self.names)?
+            } else {
+                lumps.clone()
+            };
             let state_s = f.string("static_state")?.unwrap_or_else(|| "static".into());
             let find = |st: &str, f: &Fields| {
                 effective.iter().find(|e| e.state == st).cloned().ok_or_else(|| {
@@ -598,12 +651,15 @@ impl LumpFileExpansion<'_> {
                 shape,
                 t0,
             )?;
-            out.push(Box::new(Tie {
-                name: format!("{name}.{}.tie", st.state),
-                lump,
-                node: j,
-                law: TieLaw::Fixed(Source::Value(st.conductance_w_per_k)),
-            }));
+            let share = 1.0 / lumps.len() as f64;
+            for (i, &lump) in lumps.iter().enumerate() {
+                out.push(Box::new(Tie {
+                    name: tie_name(name, &st.state, i, lumps.len()),
+                    lump,
+                    node: j,
+                    law: TieLaw::Fixed(Source::Value(share * st.conductance_w_per_k)),
+                }));
+            }
             if let Some(mv) = f.string("moving_state")? {
                 let m = find(&mv, f)?;
                 let switch = f.signal("moving", self.names)?;
@@ -620,18 +676,20 @@ impl LumpFileExpansion<'_> {
                     name: format!("{name}.{}.ua", m.state),
                     kind: SignalKind::Gain {
                         input: switch,
-                        gain: dua,
+                        gain: dua / moving_lumps.len() as f64,
                         offset: 0.0,
                     },
                 });
                 let sig = self.signals.len() - 1;
                 self.names.signals.insert(format!("{name}.{}.ua", m.state), sig);
-                out.push(Box::new(Tie {
-                    name: format!("{name}.{}.tie", m.state),
-                    lump,
-                    node: k,
-                    law: TieLaw::Fixed(Source::Signal(sig)),
-                }));
+                for (i, &lump) in moving_lumps.iter().enumerate() {
+                    out.push(Box::new(Tie {
+                        name: tie_name(name, &m.state, i, moving_lumps.len()),
+                        lump,
+                        node: k,
+                        law: TieLaw::Fixed(Source::Signal(sig)),
+                    }));
+                }
             }
             return Ok(out);
         }
@@ -765,14 +823,23 @@ impl LumpFileExpansion<'_> {
             }
         }
         let mut index = HashMap::new();
+        // a node whose capacitance is a round-off share of the body (the reduction can leave a
+        // contact node with C ~ 1e-9 J/K on a passage whose wall holds no heat of its own) is
+        // massless: an arithmetic node, instead of a nanosecond time constant that would pin
+        // the integrator's step
+        let massless = 1e-7 * lf.component.body_capacitance_j_per_k;
         for node in &lf.nodes {
-            let j = self.add_node(
-                f,
-                format!("{name}.{}", node.name),
-                node.capacitance_j_per_k,
-                shape,
-                t0,
-            )?;
+            let j = if node.capacitance_j_per_k < massless {
+                self.add_arithmetic(f, format!("{name}.{}", node.name), t0)?
+            } else {
+                self.add_node(
+                    f,
+                    format!("{name}.{}", node.name),
+                    node.capacitance_j_per_k,
+                    shape,
+                    t0,
+                )?
+            };
             index.insert(node.name.clone(), j);
         }
         for (k, l) in lf.links.iter().enumerate() {
@@ -887,6 +954,7 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
         file: path.into(),
         message: e.to_string(),
     })?;
+    expand_includes(&mut root, path, 0)?;
     apply_overrides(&mut root, overrides, path)?;
     let file = path;
     for key in root.keys() {
@@ -1155,6 +1223,36 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
         let mut f = Fields::new(file, format!("node '{n}' ({ty})"), t);
         let (kind, t0) = match ty.as_str() {
             "diffusion" => {
+                let frac = f.opt("effective_mass_fraction", Dimension::NONE)?.unwrap_or(1.0);
+                // a material of the library: C(T) = m c(T) from its table (PHYSICS.md 2.6)
+                if let Some(mat) = f.string("material")? {
+                    let m = f.positive("mass_kg", Dimension::MASS)?;
+                    let lib =
+                        crate::materials::Library::builtin().map_err(|e| f.err("material", e.to_string()))?;
+                    let mat = lib.resolve(&mat).map_err(|e| f.err("material", e.to_string()))?;
+                    let cap = match &mat.specific_heat_j_per_kg_k {
+                        crate::materials::Property::Constant(c) => Capacitance::constant(m * frac * c),
+                        crate::materials::Property::Table { temperature_k, value } => Capacitance::table(
+                            CapacitanceTable::new(
+                                temperature_k.clone(),
+                                value.iter().map(|c| m * frac * c).collect(),
+                            )
+                            .map_err(|e| f.err("material", e))?,
+                        ),
+                    };
+                    if !(frac > 0.0) {
+                        return Err(f.err("effective_mass_fraction", format!("must be > 0, got {frac}")));
+                    }
+                    let t0 = f.positive("temperature_k", Dimension::TEMPERATURE)?;
+                    f.finish()?;
+                    thermal_nodes.push(ThermalNode {
+                        name: n.clone(),
+                        kind: ThermalKind::Diffusion(cap),
+                        initial_k: t0,
+                        first_state: 0,
+                    });
+                    continue;
+                }
                 let c0 = match (
                     f.opt("capacitance_j_per_k", Dimension::CAPACITANCE)?,
                     f.opt("mass_kg", Dimension::MASS)?,
@@ -1170,7 +1268,6 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
                         ))
                     }
                 };
-                let frac = f.opt("effective_mass_fraction", Dimension::NONE)?.unwrap_or(1.0);
                 if !(c0 > 0.0) || !(frac > 0.0) {
                     return Err(f.err(
                         "capacitance_j_per_k",
@@ -1646,6 +1743,43 @@ fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<S
             gain: f.req("gain", Dimension::NONE)?,
             offset: f.opt("offset", Dimension::NONE)?.unwrap_or(0.0),
         },
+        "sum" | "product" => {
+            let list = match f.raw("inputs") {
+                Some(toml::Value::Array(a)) if !a.is_empty() => a.clone(),
+                _ => return Err(f.err("inputs", "missing: a non-empty list of signal names")),
+            };
+            let mut inputs = Vec::new();
+            for (i, v) in list.iter().enumerate() {
+                let n = v
+                    .as_str()
+                    .ok_or_else(|| f.err(&format!("inputs[{i}]"), "expected a signal name"))?;
+                inputs.push(*names.signals.get(n).ok_or_else(|| {
+                    f.err(&format!("inputs[{i}]"), format!("no signal '{n}' defined above this one"))
+                })?);
+            }
+            if ty == "product" {
+                SignalKind::Product { inputs }
+            } else {
+                let gains = match f.raw("gains") {
+                    None => vec![1.0; inputs.len()],
+                    Some(_) => f.array("gains", Dimension::NONE)?,
+                };
+                if gains.len() != inputs.len() {
+                    return Err(f.err(
+                        "gains",
+                        format!("{} gains for {} inputs", gains.len(), inputs.len()),
+                    ));
+                }
+                SignalKind::Sum {
+                    inputs,
+                    gains,
+                    offset: f.opt("offset", Dimension::NONE)?.unwrap_or(0.0),
+                }
+            }
+        }
+        "abs" => SignalKind::Abs {
+            input: f.signal("input", names)?,
+        },
         "duty-cycle" => {
             let duty = f.req_source("duty", Dimension::NONE, names)?;
             SignalKind::DutyCycle {
@@ -1711,7 +1845,7 @@ fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<S
         other => {
             return Err(f.err(
                 "type",
-                format!("unknown signal type '{other}' (known: constant, table, csv, sine, gain, duty-cycle, pid, threshold)"),
+                format!("unknown signal type '{other}' (known: constant, table, csv, sine, gain, sum, product, abs, duty-cycle, pid, threshold)"),
             ))
         }
     })
@@ -1940,6 +2074,7 @@ fn read_component(
                 a,
                 b,
                 flow: SetFlow::Mass(f.req_source("mass_flow_kg_per_s", Dimension::MASS_FLOW, names)?),
+                ideal_pump: f.bool("ideal_pump")?.unwrap_or(false),
             })
         }
         "volume-flow" => {
@@ -1949,6 +2084,7 @@ fn read_component(
                 a,
                 b,
                 flow: SetFlow::Volume(f.req_source("volume_flow_m3_per_s", Dimension::VOLUME_FLOW, names)?),
+                ideal_pump: f.bool("ideal_pump")?.unwrap_or(false),
             })
         }
         "check-valve" => {
@@ -2183,6 +2319,113 @@ fn read_component(
 
 /// Apply `"section-or-name.field" = value` overrides: a name of a lump, node, component or
 /// signal, or `simulation`/`circuit`, then a field.
+/// `[[include]] file = "part.toml", parameters = { side = "a" }`: the part's text with every
+/// `${key}` replaced by its parameter is read as TOML; its arrays of tables (signals, lumps,
+/// nodes, components, plots, metrics) follow the including file's, and its single tables
+/// (`circuit`, `simulation`, `report`) fill only the keys the including file leaves out. Paths in
+/// a part resolve from the including circuit's folder. Parts may include parts (8 levels).
+fn expand_includes(root: &mut toml::Table, file: &Path, depth: usize) -> Result<(), CircuitError> {
+    let Some(inc) = root.remove("include") else {
+        return Ok(());
+    };
+    let err = |place: String, message: String| CircuitError::Field {
+        file: file.into(),
+        place,
+        message,
+    };
+    if depth >= 8 {
+        return Err(err(
+            "include".into(),
+            "includes nest deeper than 8 levels (a cycle?)".into(),
+        ));
+    }
+    let list = match inc {
+        toml::Value::Array(a) => a,
+        _ => return Err(err("include".into(), "expected [[include]] tables".into())),
+    };
+    let base = file.parent().unwrap_or(Path::new("."));
+    for (i, item) in list.iter().enumerate() {
+        let place = format!("include[{i}]");
+        let t = item
+            .as_table()
+            .ok_or_else(|| err(place.clone(), "expected a table { file, parameters }".into()))?;
+        for k in t.keys() {
+            if k != "file" && k != "parameters" {
+                return Err(err(
+                    format!("{place}.{k}"),
+                    "unknown field (known: file, parameters)".into(),
+                ));
+            }
+        }
+        let rel = t
+            .get("file")
+            .and_then(|v| v.as_str())
+            .ok_or_else(|| err(format!("{place}.file"), "missing (a path)".into()))?;
+        let part_path = base.join(rel);
+        let mut text = std::fs::read_to_string(&part_path).map_err(|e| CircuitError::Io {
+            file: part_path.clone(),
+            source: e,
+        })?;
+        if let Some(params) = t.get("parameters") {
+            let params = params.as_table().ok_or_else(|| {
+                err(
+                    format!("{place}.parameters"),
+                    "expected a table key = value".into(),
+                )
+            })?;
+            for (k, v) in params {
+                let value = match v {
+                    toml::Value::String(s) => s.clone(),
+                    toml::Value::Integer(x) => x.to_string(),
+                    toml::Value::Float(x) => format!("{x:?}"),
+                    toml::Value::Boolean(b) => b.to_string(),
+                    _ => {
+                        return Err(err(
+                            format!("{place}.parameters.{k}"),
+                            "expected a string, number or boolean".into(),
+                        ))
+                    }
+                };
+                text = text.replace(&format!("${{{k}}}"), &value);
+            }
+        }
+        if let Some((line, l)) = text.lines().enumerate().find(|(_, l)| l.contains("${")) {
+            return Err(CircuitError::Field {
+                file: part_path.clone(),
+                place: format!("line {}", line + 1),
+                message: format!("a parameter the include at {place} does not set: {}", l.trim()),
+            });
+        }
+        let mut part: toml::Table = toml::from_str(&text).map_err(|e| CircuitError::Parse {
+            file: part_path.clone(),
+            message: e.to_string(),
+        })?;
+        // a part's own includes resolve from the part's folder
+        expand_includes(&mut part, &part_path, depth + 1)?;
+        for (key, value) in part {
+            match (root.get_mut(&key), value) {
+                (None, v) => {
+                    root.insert(key, v);
+                }
+                (Some(toml::Value::Array(a)), toml::Value::Array(b)) => a.extend(b),
+                (Some(toml::Value::Table(a)), toml::Value::Table(b)) => {
+                    for (k, v) in b {
+                        a.entry(k).or_insert(v);
+                    }
+                }
+                _ => {
+                    return Err(CircuitError::Field {
+                        file: part_path.clone(),
+                        place: key,
+                        message: "a section of another shape than in the including file".into(),
+                    })
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 fn apply_overrides(
     root: &mut toml::Table,
     overrides: &BTreeMap<String, f64>,

@@ -462,6 +462,11 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                 sys.n_quadrature(),
                 bdf.jacobian_colors()
             );
+            if std::env::var("LUMPKIT_DEBUG_BDF").is_ok_and(|v| v == "steps") {
+                for (i, n) in sys.state_names.iter().enumerate() {
+                    eprintln!("bdf unknown {i}: {n}");
+                }
+            }
         }
         let dt_out = settings.output_interval_s;
         let mut k_out = 1usize;

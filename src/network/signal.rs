@@ -6,6 +6,9 @@
 //! | `table` | piecewise-linear (or `step`) in time, optionally periodic; CSV time series too | step tables: a breakpoint at every jump; linear tables: none (the integrator steps across samples, PHYSICS.md 1.6) |
 //! | `sine` | `offset + amplitude sin(2π (t − start)/period + phase)` inside `[start, stop)` | at start and stop |
 //! | `gain` | `gain · input + offset` | – |
+//! | `sum` | `Σ gains_i · inputs_i + offset` | – |
+//! | `product` | `Π inputs_i` | – |
+//! | `abs` | `|input|` | a kink at every zero of the input |
 //! | `duty-cycle` | 1 while `(t − start − lag) mod P ∈ [0, d P)`, else 0; `d` is sampled from its source at the start of each of its periods and held (PHYSICS.md 6.5, V19) | breakpoints at every switch |
 //! | `pid` | `clamp(bias + k_p (e + I/T_i))`, `e = setpoint − measured`; continuous (`dI/dt = e + (u − u_raw)/k_p`: back-calculation anti-windup with tracking time T_i, smooth at the limits) or sampled every `sample_period_s` (conditional integration: `I` is not updated while the output is clamped and `e` would drive it further) | sampled: a breakpoint at every sample |
 //! | `threshold` | 1 once `measured` rises above `on_above`, 0 once it falls below `off_below` (hysteresis) | state events, located on the dense output |
@@ -92,6 +95,25 @@ pub enum SignalKind {
         gain: f64,
         /// Offset.
         offset: f64,
+    },
+    /// `Σ gain_i · input_i + offset`.
+    Sum {
+        /// Input signals.
+        inputs: Vec<usize>,
+        /// Gains (one per input).
+        gains: Vec<f64>,
+        /// Offset.
+        offset: f64,
+    },
+    /// `Π input_i` (a schedule times a switch).
+    Product {
+        /// Input signals.
+        inputs: Vec<usize>,
+    },
+    /// `|input|` (the net supply-to-return flow of a double-acting cylinder).
+    Abs {
+        /// Input signal.
+        input: usize,
     },
     /// Duty-cycled on/off (0 or 1).
     DutyCycle {
@@ -234,7 +256,8 @@ impl Signal {
             }
         };
         match &self.kind {
-            SignalKind::Gain { input, .. } => return vec![*input],
+            SignalKind::Gain { input, .. } | SignalKind::Abs { input } => return vec![*input],
+            SignalKind::Sum { inputs, .. } | SignalKind::Product { inputs } => return inputs.clone(),
             SignalKind::DutyCycle { duty, .. } => src(duty),
             SignalKind::Pid {
                 setpoint, measured, ..
@@ -298,6 +321,20 @@ impl Signal {
                 }
             }
             SignalKind::Gain { input, gain, offset } => gain * ctx.signals[*input] + offset,
+            SignalKind::Sum {
+                inputs,
+                gains,
+                offset,
+            } => {
+                offset
+                    + inputs
+                        .iter()
+                        .zip(gains)
+                        .map(|(&k, g)| g * ctx.signals[k])
+                        .sum::<f64>()
+            }
+            SignalKind::Product { inputs } => inputs.iter().map(|&k| ctx.signals[k]).product(),
+            SignalKind::Abs { input } => ctx.signals[*input].abs(),
             SignalKind::DutyCycle { on, .. } => f64::from(u8::from(*on)),
             SignalKind::Pid {
                 measured,

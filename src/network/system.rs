@@ -128,6 +128,22 @@ pub struct FluidNode {
     pub first_state: usize,
 }
 
+/// Upwinding is smoothed over `|Δp| < 1 Pa` (path properties) and `|ṁ| < 1e-7 kg/s` (carried
+/// enthalpy): a hard switch puts a kink in the flow law exactly at its root when a flow reverses
+/// (thermal expansion in a still circuit does that all the time), and simplified Newton does not
+/// converge on a kink. Inside the bands the carried quantity is a blend of the two ends; energy
+/// and mass stay conserved (what leaves one end enters the other), and outside the bands the law
+/// is pure upwind. The bands are far below any flow or pressure drop that matters thermally.
+pub const UPWIND_BAND_PA: f64 = 1.0;
+/// See [`UPWIND_BAND_PA`].
+pub const UPWIND_BAND_KG_PER_S: f64 = 1e-7;
+
+/// Weight of the `a` end: 1 for `x ≥ band`, 0 for `x ≤ −band`, a smoothstep between.
+pub fn upwind_weight(x: f64, band: f64) -> f64 {
+    let u = (0.5 + 0.5 * x / band).clamp(0.0, 1.0);
+    u * u * (3.0 - 2.0 * u)
+}
+
 /// Temperature law of a diffusion node: `C(T) = c0 + slope (T − T_ref)`, or a piecewise-linear
 /// table `C(T_i) = C_i` (constant beyond its ends) such as a lump file's `C_ref c(T)/c(T_ref)`.
 /// The node's unknown is its stored energy `E(T) = ∫_0^T C dT'`, so the energy balance is linear
@@ -411,23 +427,14 @@ impl Ctx<'_> {
     /// its upstream lump (kg/m³).
     pub fn path_state(&self, a: usize, b: usize) -> (f64, f64) {
         let dp = self.fluid[a].p - self.fluid[b].p;
-        (
-            dp,
-            if dp >= 0.0 {
-                self.fluid[a].rho
-            } else {
-                self.fluid[b].rho
-            },
-        )
+        let w = upwind_weight(dp, UPWIND_BAND_PA);
+        (dp, w * self.fluid[a].rho + (1.0 - w) * self.fluid[b].rho)
     }
 
     /// Mass flow `mdot` (kg/s) from fluid node `a` to `b`, carrying the upwind enthalpy.
     pub fn flow(&mut self, a: usize, b: usize, mdot: f64) {
-        let h = if mdot >= 0.0 {
-            self.fluid[a].h
-        } else {
-            self.fluid[b].h
-        };
+        let w = upwind_weight(mdot, UPWIND_BAND_KG_PER_S);
+        let h = w * self.fluid[a].h + (1.0 - w) * self.fluid[b].h;
         self.flow_with_enthalpy(a, b, mdot, h);
     }
 

@@ -99,11 +99,23 @@ impl TubeGeometry {
 
 /// Upstream density and viscosity of a path from `a` to `b` at pressure difference `dp`.
 pub fn upstream_properties(ctx: &Ctx, a: usize, b: usize, dp: f64) -> Result<(FluidState, f64), EvalError> {
-    let up = if dp >= 0.0 { ctx.fluid[a] } else { ctx.fluid[b] };
-    let mu = ctx.props.viscosity(up.p, up.t).ok_or_else(|| EvalError {
-        message: format!("fluid '{}' has no viscosity model", ctx.props.name()),
-    })?;
-    Ok((up, mu))
+    let w = crate::network::system::upwind_weight(dp, crate::network::system::UPWIND_BAND_PA);
+    let mu_of = |s: &FluidState| {
+        ctx.props.viscosity(s.p, s.t).ok_or_else(|| EvalError {
+            message: format!("fluid '{}' has no viscosity model", ctx.props.name()),
+        })
+    };
+    let (sa, sb) = (ctx.fluid[a], ctx.fluid[b]);
+    if w >= 1.0 {
+        return Ok((sa, mu_of(&sa)?));
+    }
+    if w <= 0.0 {
+        return Ok((sb, mu_of(&sb)?));
+    }
+    // inside the smoothing band: blended density and viscosity (see `UPWIND_BAND_PA`)
+    let mut up = if dp >= 0.0 { sa } else { sb };
+    up.rho = w * sa.rho + (1.0 - w) * sb.rho;
+    Ok((up, w * mu_of(&sa)? + (1.0 - w) * mu_of(&sb)?))
 }
 
 /// A quasi-steady tube.
