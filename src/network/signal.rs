@@ -315,7 +315,9 @@ impl Signal {
                 if t >= *start_s && t < *stop_s {
                     offset
                         + amplitude
-                            * (2.0 * std::f64::consts::PI * (t - start_s) / period_s + phase_rad).sin()
+                            * (2.0 * std::f64::consts::PI * (t - phase_origin(*start_s)) / period_s
+                                + phase_rad)
+                                .sin()
                 } else {
                     *offset
                 }
@@ -377,7 +379,8 @@ impl Signal {
                 ..
             } if t >= *start_s && t < *stop_s => {
                 let w = 2.0 * std::f64::consts::PI / period_s;
-                amplitude * w * (w * (t - start_s) + phase_rad).cos()
+                // the phase counts from the start, or from t = 0 for a sine without one
+                amplitude * w * (w * (t - phase_origin(*start_s)) + phase_rad).cos()
             }
             SignalKind::Gain { input, gain, .. } => match all.get(*input) {
                 Some(s) => gain * s.slope(t, all),
@@ -636,5 +639,14 @@ mod tests {
             table_value(&t, &v, Interpolation::Linear, Some(20.0), 25.0).0,
             2.0
         );
+    }
+}
+
+/// A sine's phase counts from its start, or from t = 0 when it has none (start = −∞).
+fn phase_origin(start_s: f64) -> f64 {
+    if start_s.is_finite() {
+        start_s
+    } else {
+        0.0
     }
 }

@@ -489,6 +489,10 @@ impl Ctx<'_> {
         self.acc.energy[i] += p;
         self.acc.ledger[self.element][account::SHAFT] += p;
         self.acc.ledger[self.element][account::THROUGHPUT] += p.abs();
+        if self.fluid_external[i] {
+            // work done on an outside node (a plenum) leaves the system with it
+            self.acc.ledger[self.element][account::ADVECTED] -= p;
+        }
     }
 
     /// Count `q` (W) in the component's throughput without moving it (an internal loss).

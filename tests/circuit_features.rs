@@ -1,0 +1,322 @@
+//! The circuit-file features the TVC and excavator circuits are built from: `[[include]]` parts
+//! with parameters, the sum/product/abs signals, `[[metric]]`, the ideal-pump work of set-flow
+//! devices and the pump's pressure compensator, each against an exact answer.
+
+use lumpkit::network::circuit;
+use lumpkit::network::output::metric_value;
+use lumpkit::network::run::{run, RunResult};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn tempdir(tag: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("lumpkit-features-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run_file(path: &Path) -> (circuit::Circuit, RunResult) {
+    let mut c = circuit::load(path).unwrap_or_else(|e| panic!("{e}"));
+    let r = run(&mut c.system, &c.run, |_| {});
+    assert!(r.error.is_none(), "{:?}", r.error);
+    (c, r)
+}
+
+fn at(r: &RunResult, col: &str, t: f64) -> f64 {
+    let k = r.column(col).unwrap_or_else(|| panic!("no column {col}"));
+    r.rows
+        .iter()
+        .find(|row| (row[0] - t).abs() < 1e-9)
+        .unwrap_or_else(|| panic!("no row at {t}"))[k]
+}
+
+const RC_PART: &str = r#"
+# one RC cell: a node of capacitance c tied to the boundary by G = 2 W/K
+[[node]]
+name = "${cell}"
+type = "diffusion"
+capacitance_j_per_k = ${c}
+temperature_k = 400.0
+
+[[component]]
+name = "${cell}.g"
+type = "conductor"
+a = "${cell}"
+b = "ambient"
+conductance_w_per_k = 2.0
+"#;
+
+#[test]
+fn included_parts_with_parameters_are_independent_cells() {
+    // Two RC cells from one part: T = 300 + 100 exp(−G t / C) exactly, for each C.
+    let d = tempdir("include");
+    std::fs::write(d.join("cell.toml"), RC_PART).unwrap();
+    std::fs::write(
+        d.join("main.toml"),
+        r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 200.0
+output_interval_s = 50.0
+rtol = 1e-9
+atol_temperature_k = 1e-9
+[[node]]
+name = "ambient"
+type = "boundary"
+temperature_k = 300.0
+[[include]]
+file = "cell.toml"
+parameters = { cell = "fast", c = 100.0 }
+[[include]]
+file = "cell.toml"
+parameters = { cell = "slow", c = 400 }
+"#,
+    )
+    .unwrap();
+    let (_, r) = run_file(&d.join("main.toml"));
+    for (cell, c) in [("fast", 100.0), ("slow", 400.0)] {
+        let exact = 300.0 + 100.0 * (-2.0 * 200.0 / c as f64).exp();
+        let t = at(&r, &format!("{cell}.temperature_k"), 200.0);
+        assert!((t - exact).abs() < 1e-5, "{cell}: {t} vs {exact}");
+    }
+}
+
+#[test]
+fn an_include_parameter_left_unset_names_the_part_and_line() {
+    let d = tempdir("include-missing");
+    std::fs::write(d.join("cell.toml"), RC_PART).unwrap();
+    std::fs::write(
+        d.join("main.toml"),
+        r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 1.0
+[[node]]
+name = "ambient"
+type = "boundary"
+temperature_k = 300.0
+[[include]]
+file = "cell.toml"
+parameters = { cell = "fast" }
+"#,
+    )
+    .unwrap();
+    let e = circuit::load(&d.join("main.toml"))
+        .err()
+        .expect("must fail")
+        .to_string();
+    assert!(
+        e.contains("cell.toml") && e.contains("line 6") && e.contains("${c}"),
+        "{e}"
+    );
+}
+
+#[test]
+fn sum_product_abs_signals_and_metrics_are_exact() {
+    // heater power = |2 sin(2π t/40) − 1| · step(t ≥ 10 s) drives nothing stiff; the signal
+    // columns are compared with the closed form at the output times, and the metrics of a
+    // boundary temperature ramp T = 300 + t/10 are exact: mean over [0, 100] = 305, rise = 10.
+    let d = tempdir("signals");
+    std::fs::write(
+        d.join("main.toml"),
+        r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 100.0
+output_interval_s = 5.0
+[[signal]]
+name = "s"
+type = "sine"
+amplitude = 2.0
+period_s = 40.0
+[[signal]]
+name = "one"
+type = "constant"
+value = 1.0
+[[signal]]
+name = "diff"
+type = "sum"
+inputs = ["s", "one"]
+gains = [1.0, -1.0]
+[[signal]]
+name = "mag"
+type = "abs"
+input = "diff"
+[[signal]]
+name = "gate"
+type = "table"
+interpolation = "step"
+time_s = [0.0, 10.0]
+values = [0.0, 1.0]
+[[signal]]
+name = "power"
+type = "product"
+inputs = ["mag", "gate"]
+[[signal]]
+name = "ramp"
+type = "table"
+time_s = [0.0, 100.0]
+values = [300.0, 310.0]
+[[node]]
+name = "wall"
+type = "boundary"
+temperature_k = "ramp"
+[[node]]
+name = "mass"
+type = "diffusion"
+capacitance_j_per_k = 1e4
+temperature_k = 300.0
+[[component]]
+name = "heat"
+type = "heater"
+to = "mass"
+power_w = "power"
+[[component]]
+name = "link"
+type = "conductor"
+a = "mass"
+b = "wall"
+conductance_w_per_k = 1.0
+[[metric]]
+name = "mean_wall"
+variable = "wall.temperature_k"
+kind = "mean"
+from_s = 0.0
+to_s = 100.0
+[[metric]]
+name = "rise_wall"
+variable = "wall.temperature_k"
+kind = "rise"
+from_s = 20.0
+[[metric]]
+name = "dev"
+variable = "wall.temperature_k"
+kind = "max-abs-deviation"
+reference = 302.0
+limit_max = 8.0
+"#,
+    )
+    .unwrap();
+    let (c, r) = run_file(&d.join("main.toml"));
+    for k in 0..=20 {
+        let t = 5.0 * k as f64;
+        let gate = if t >= 10.0 { 1.0 } else { 0.0 };
+        let exact = (2.0 * (2.0 * std::f64::consts::PI * t / 40.0).sin() - 1.0).abs() * gate;
+        let v = at(&r, "power.value", t);
+        assert!((v - exact).abs() < 1e-12, "t = {t}: {v} vs {exact}");
+    }
+    let m = |name: &str| {
+        let m = c.report.metrics.iter().find(|m| m.name == name).unwrap();
+        metric_value(m, &r)
+    };
+    // trapezoidal mean of a linear ramp is exact
+    assert!((m("mean_wall") - 305.0).abs() < 1e-9, "{}", m("mean_wall"));
+    assert!((m("rise_wall") - 8.0).abs() < 1e-9, "{}", m("rise_wall"));
+    assert!((m("dev") - 8.0).abs() < 1e-9, "{}", m("dev"));
+}
+
+#[test]
+fn an_ideal_pump_does_exactly_the_work_q_dp_and_the_ledger_closes() {
+    // An electric circulation pump (volume-flow with ideal_pump) lifts oil from a 1 bar plenum to
+    // a 21 bar plenum: its shaft work is Q (p_b − p_a) = 1e-4 m³/s × 20e5 Pa = 200 W exactly,
+    // booked as external work that leaves with the oil into the outside node, so the energy
+    // ledger of the run still closes.
+    let d = tempdir("ideal-pump");
+    std::fs::write(
+        d.join("main.toml"),
+        r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 10.0
+output_interval_s = 1.0
+[[lump]]
+name = "low"
+type = "plenum"
+pressure_pa = 1e5
+temperature_k = 313.15
+[[lump]]
+name = "high"
+type = "plenum"
+pressure_pa = 21e5
+temperature_k = 313.15
+[[component]]
+name = "pump"
+type = "volume-flow"
+from = "low"
+to = "high"
+volume_flow_m3_per_s = 1e-4
+ideal_pump = true
+"#,
+    )
+    .unwrap();
+    let (_, r) = run_file(&d.join("main.toml"));
+    let w = r
+        .ledger
+        .elements
+        .iter()
+        .find(|e| e.name == "pump")
+        .unwrap()
+        .shaft_work_in_j;
+    assert!((w / (200.0 * 10.0) - 1.0).abs() < 1e-9, "{w}");
+    assert!(
+        r.ledger.energy_residual_relative.abs() < 1e-9,
+        "{}",
+        r.ledger.energy_residual_relative
+    );
+}
+
+#[test]
+fn a_compensated_pump_holds_its_setting_within_the_band() {
+    // A pressure-compensated pump feeds a fixed orifice to a plenum at 1 bar: the outlet settles
+    // where the stroke x(p) = smoothstep((p_c + band − p)/band) delivers exactly the orifice flow,
+    // so p lies in [p_c, p_c + band]; with full stroke the orifice alone would need far more.
+    let d = tempdir("compensator");
+    std::fs::write(
+        d.join("main.toml"),
+        r#"
+[circuit]
+fluid = "mil-prf-83282"
+[simulation]
+until_s = 5.0
+output_interval_s = 0.5
+[[lump]]
+name = "tank"
+type = "plenum"
+pressure_pa = 1e5
+temperature_k = 300.0
+[[lump]]
+name = "out"
+type = "tank"
+volume_m3 = 1e-4
+pressure_pa = 1e5
+temperature_k = 300.0
+[[component]]
+name = "pump"
+type = "pump"
+inlet = "tank"
+outlet = "out"
+displacement_m3_per_rev = 1e-5
+speed_rad_per_s = 1000.0
+compensator_pressure_pa = 200e5
+compensator_band_pa = 5e5
+[[component]]
+name = "load"
+type = "orifice"
+from = "out"
+to = "tank"
+cda_m2 = 2e-6
+"#,
+    )
+    .unwrap();
+    let (_, r) = run_file(&d.join("main.toml"));
+    let p = at(&r, "out.pressure_pa", 5.0);
+    assert!((200e5..=205e5).contains(&p), "{p}");
+    // and the delivered flow equals the orifice flow C_d A sqrt(2 Δp/ρ) at that pressure
+    let q = at(&r, "pump.geometric_flow_m3_per_s", 5.0);
+    let rho = 845.0 / (1.0 + 7.5e-4 * (300.0 - 288.75));
+    let q_orifice = 2e-6 * (2.0 * (p - 1e5) / rho).sqrt();
+    assert!((q / q_orifice - 1.0).abs() < 0.02, "{q} vs {q_orifice}");
+}
