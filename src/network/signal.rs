@@ -624,6 +624,15 @@ pub fn table_value(
     }
 }
 
+/// A sine's phase counts from its start, or from t = 0 when it has none (start = −∞).
+fn phase_origin(start_s: f64) -> f64 {
+    if start_s.is_finite() {
+        start_s
+    } else {
+        0.0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -639,14 +648,5 @@ mod tests {
             table_value(&t, &v, Interpolation::Linear, Some(20.0), 25.0).0,
             2.0
         );
-    }
-}
-
-/// A sine's phase counts from its start, or from t = 0 when it has none (start = −∞).
-fn phase_origin(start_s: f64) -> f64 {
-    if start_s.is_finite() {
-        start_s
-    } else {
-        0.0
     }
 }
