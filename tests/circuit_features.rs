@@ -5,7 +5,6 @@
 use lumpkit::network::circuit;
 use lumpkit::network::output::metric_value;
 use lumpkit::network::run::{run, RunResult};
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 fn tempdir(tag: &str) -> PathBuf {
@@ -75,7 +74,7 @@ parameters = { cell = "slow", c = 400 }
     .unwrap();
     let (_, r) = run_file(&d.join("main.toml"));
     for (cell, c) in [("fast", 100.0), ("slow", 400.0)] {
-        let exact = 300.0 + 100.0 * (-2.0 * 200.0 / c as f64).exp();
+        let exact = 300.0 + 100.0 * (-2.0 * 200.0 / c).exp();
         let t = at(&r, &format!("{cell}.temperature_k"), 200.0);
         assert!((t - exact).abs() < 1e-5, "{cell}: {t} vs {exact}");
     }
