@@ -73,7 +73,7 @@ parameters = { cell = "slow", c = 400 }
     )
     .unwrap();
     let (_, r) = run_file(&d.join("main.toml"));
-    for (cell, c) in [("fast", 100.0), ("slow", 400.0)] {
+    for (cell, c) in [("fast", 100.0_f64), ("slow", 400.0)] {
         let exact = 300.0 + 100.0 * (-2.0 * 200.0 / c).exp();
         let t = at(&r, &format!("{cell}.temperature_k"), 200.0);
         assert!((t - exact).abs() < 1e-5, "{cell}: {t} vs {exact}");
