@@ -37,6 +37,17 @@ const MIN_FACTOR: f64 = 0.2;
 const MAX_FACTOR: f64 = 10.0;
 /// Above this size the Newton matrix is factored as a sparse matrix.
 const DENSE_LIMIT: usize = 160;
+/// Largest finite-difference increment of a Jacobian column, as a share of the unknown's error
+/// scale. The usual `√ε·|y_j|` can be many error scales: for the mass of a stiff liquid lump it
+/// moves the pressure by `√ε·K ≈ 20 Pa` whatever the lump's size, against an error scale of a
+/// few Pa, and across the Pa-wide upwind smoothing bands and the `K ṁ|ṁ|` losses of the flow
+/// laws (drops of mPa in a still circuit). The secant columns are then off by 1e-4 to 3e-3,
+/// which the very stiff Newton matrix (entries ~1e7 in scaled units) turns into a simplified
+/// Newton iteration that diverges even with a fresh Jacobian. An increment well inside the
+/// scale keeps the columns to the local derivative; the floor keeps it clear of round-off.
+const FD_MAX_SCALE_SHARE: f64 = 0.01;
+/// Smallest increment, in units of `ε·|y_j|` (round-off floor of the difference quotient).
+const FD_MIN_ULPS: f64 = 1e3;
 
 /// A failure inside a right-hand side evaluation (non-physical state, inversion failure).
 #[derive(Debug, Clone, PartialEq)]
@@ -476,7 +487,10 @@ impl Bdf {
         let colors = std::mem::take(&mut self.jac.colors);
         for group in &colors {
             for &j in group {
-                let step = f64::EPSILON.sqrt() * y[j].abs().max(scale[j]).max(1e-300);
+                let step = (f64::EPSILON.sqrt() * y[j].abs().max(scale[j]))
+                    .min(FD_MAX_SCALE_SHARE * scale[j])
+                    .max(FD_MIN_ULPS * f64::EPSILON * y[j].abs())
+                    .max(1e-300);
                 yp[j] = y[j] + step;
                 dy[j] = yp[j] - y[j];
                 for &r in &self.jac.rows[self.jac.col_ptr[j]..self.jac.col_ptr[j + 1]] {
