@@ -717,12 +717,7 @@ impl Bdf {
             }
             if !converged {
                 if debug_steps() {
-                    let (imax, emax) = rhs
-                        .iter()
-                        .zip(scale.iter())
-                        .map(|(d, s)| (d / s).abs())
-                        .enumerate()
-                        .fold((0, 0.0), |a, (i, e)| if e > a.1 { (i, e) } else { a });
+                    let (imax, emax) = worst_scaled(rhs, scale);
                     eprintln!(
                         "bdf newton failure t={t_new:.6e} h={h:.3e} k={order} after {n_iter} iterations, largest last correction: unknown {imax} ({emax:.3e})"
                     );
@@ -746,12 +741,7 @@ impl Bdf {
             let ec = self.error_const[order];
             let error_norm = ec * rms(dsum, scale);
             if debug_steps() {
-                let (imax, emax) = dsum
-                    .iter()
-                    .zip(scale.iter())
-                    .map(|(d, s)| (d / s).abs())
-                    .enumerate()
-                    .fold((0, 0.0), |a, (i, e)| if e > a.1 { (i, e) } else { a });
+                let (imax, emax) = worst_scaled(dsum, scale);
                 eprintln!(
                     "bdf step t={t_new:.6e} h={h:.3e} k={order} newton={n_iter} err={error_norm:.3e} worst unknown {imax} ({emax:.3e})"
                 );
@@ -864,4 +854,13 @@ fn debug_steps() -> bool {
 fn dense_debug() -> bool {
     static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
     *ON.get_or_init(|| std::env::var("LUMPKIT_DEBUG_BDF").is_ok_and(|v| v == "dense"))
+}
+
+/// The unknown with the largest `|v_i / scale_i|`, and that ratio (debug output).
+fn worst_scaled(v: &[f64], scale: &[f64]) -> (usize, f64) {
+    v.iter()
+        .zip(scale)
+        .map(|(d, s)| (d / s).abs())
+        .enumerate()
+        .fold((0, 0.0), |a, (i, e)| if e > a.1 { (i, e) } else { a })
 }
