@@ -306,6 +306,15 @@ impl<'a> Fields<'a> {
         }
     }
 
+    /// An efficiency: in (0, 1].
+    fn efficiency(&mut self, key: &str) -> Result<f64, CircuitError> {
+        let e = self.positive(key, Dimension::NONE)?;
+        if e > 1.0 {
+            return Err(self.err(key, format!("must be <= 1, got {e}")));
+        }
+        Ok(e)
+    }
+
     fn bool(&mut self, key: &str) -> Result<Option<bool>, CircuitError> {
         match self.raw(key) {
             None => Ok(None),
@@ -2184,13 +2193,7 @@ fn read_component(
                         reference_pressure_pa: f
                             .opt("case_drain_reference_pressure_pa", Dimension::PRESSURE)?,
                     },
-                    Some("efficiency") => {
-                        let e = f.positive("volumetric_efficiency", Dimension::NONE)?;
-                        if e > 1.0 {
-                            return Err(f.err("volumetric_efficiency", format!("must be <= 1, got {e}")));
-                        }
-                        Leakage::Efficiency(e)
-                    }
+                    Some("efficiency") => Leakage::Efficiency(f.efficiency("volumetric_efficiency")?),
                     Some(o) => {
                         return Err(f.err(
                             "leakage",
@@ -2206,13 +2209,7 @@ fn read_component(
                     friction: f.non_negative("torque_friction_coefficient", Dimension::NONE, None)?,
                     constant_n_m: f.non_negative("torque_constant_n_m", Dimension::NONE, Some(0.0))?,
                 },
-                Some("efficiency") => {
-                    let e = f.positive("hydromechanical_efficiency", Dimension::NONE)?;
-                    if e > 1.0 {
-                        return Err(f.err("hydromechanical_efficiency", format!("must be <= 1, got {e}")));
-                    }
-                    TorqueLoss::Efficiency(e)
-                }
+                Some("efficiency") => TorqueLoss::Efficiency(f.efficiency("hydromechanical_efficiency")?),
                 Some(o) => {
                     return Err(f.err("torque_loss", format!("'{o}' (known: none, wilson, efficiency)")))
                 }
