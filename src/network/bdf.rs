@@ -70,6 +70,16 @@ pub trait OdeSystem {
     /// Error weights: the scale `atol_i + rtol·|y_i|` of each unknown (the system may measure
     /// `|y_i|` in a datum-free way, for example an internal energy by `m c_p T`).
     fn error_scale(&self, y: &[f64], rtol: f64, scale: &mut [f64]);
+    /// Map a change `dy` of the unknowns at `y` into the coordinates the error scale measures,
+    /// in place (default: the unknowns themselves). A liquid lump whose unknowns are its mass
+    /// and internal energy measures a change by the pressure and temperature change it makes:
+    /// a cooling lump's mass change that keeps its pressure is no error of the pressure.
+    fn error_coordinates(&self, _y: &[f64], _dy: &mut [f64]) {}
+    /// Shrink finite-difference steps so that no column's step moves an error coordinate by
+    /// more than `share` of its scale (default: the steps are measured as they are). A liquid
+    /// lump's energy step at fixed mass moves its pressure by αK/(m c_v) per joule: a step of
+    /// 1 % of the energy's scale is several pressure scales.
+    fn limit_fd_steps(&self, _y: &[f64], _scale: &[f64], _share: f64, _steps: &mut [f64]) {}
     /// `f(t, y)`.
     fn rhs(&mut self, t: f64, y: &[f64], f: &mut [f64]) -> Result<(), EvalError>;
     /// `g(t, y)`.
@@ -241,6 +251,15 @@ pub struct Bdf {
     f: Vec<f64>,
     g: Vec<f64>,
     scale: Vec<f64>,
+    norm_scratch: Vec<f64>,
+}
+
+/// The weighted RMS norm of a change `dy` at `y`, measured in the system's error coordinates.
+fn change_norm(system: &dyn OdeSystem, y: &[f64], dy: &[f64], scale: &[f64], scratch: &mut Vec<f64>) -> f64 {
+    scratch.clear();
+    scratch.extend_from_slice(dy);
+    system.error_coordinates(y, scratch);
+    rms(scratch, scale)
 }
 
 fn rms(x: &[f64], scale: &[f64]) -> f64 {
@@ -355,6 +374,7 @@ impl Bdf {
             f: vec![0.0; n],
             g: vec![0.0; nq],
             scale: vec![0.0; n],
+            norm_scratch: Vec::with_capacity(n),
         };
         bdf.restart(system, t0, y0, q0, t_bound)?;
         Ok(bdf)
@@ -419,7 +439,7 @@ impl Bdf {
             None => {
                 let d0: f64 = rms(y, &self.scale);
                 let fd: Vec<f64> = (0..n).map(|i| self.f[i] * mass[i]).collect();
-                let d1: f64 = rms(&fd, &self.scale);
+                let d1: f64 = change_norm(system, y, &fd, &self.scale, &mut self.norm_scratch);
                 let h0 = if d0 < 1e-5 || d1 < 1e-5 {
                     1e-6
                 } else {
@@ -432,7 +452,7 @@ impl Bdf {
                     Ok(()) => {
                         self.stats.rhs_evaluations += 1;
                         let df: Vec<f64> = (0..n).map(|i| (f1[i] - self.f[i]) * mass[i]).collect();
-                        let d2 = rms(&df, &self.scale) / h0;
+                        let d2 = change_norm(system, y, &df, &self.scale, &mut self.norm_scratch) / h0;
                         let h1 = if d1.max(d2) <= 1e-15 {
                             (h0 * 1e-3).max(1e-6)
                         } else {
@@ -484,13 +504,14 @@ impl Bdf {
         let mut f1 = vec![0.0; n];
         let mut dy = vec![0.0; n];
         let mut row_col = vec![usize::MAX; n];
+        let mut steps: Vec<f64> = (0..n)
+            .map(|j| (f64::EPSILON.sqrt() * y[j].abs().max(scale[j])).min(FD_MAX_SCALE_SHARE * scale[j]))
+            .collect();
+        system.limit_fd_steps(y, &scale, FD_MAX_SCALE_SHARE, &mut steps);
         let colors = std::mem::take(&mut self.jac.colors);
         for group in &colors {
             for &j in group {
-                let step = (f64::EPSILON.sqrt() * y[j].abs().max(scale[j]))
-                    .min(FD_MAX_SCALE_SHARE * scale[j])
-                    .max(FD_MIN_ULPS * f64::EPSILON * y[j].abs())
-                    .max(1e-300);
+                let step = steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
                 yp[j] = y[j] + step;
                 dy[j] = yp[j] - y[j];
                 for &r in &self.jac.rows[self.jac.col_ptr[j]..self.jac.col_ptr[j + 1]] {
@@ -518,6 +539,58 @@ impl Bdf {
         self.jac_current = true;
         self.factor = None;
         Ok(())
+    }
+
+    /// Debug output: how far `f(y + dy)` is from its linearisation `f(y) + J dy`, row by row,
+    /// in units of the Newton residual's scale (`c |Δf_i| / scale_i`).
+    fn debug_linearity(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        t: f64,
+        y: &[f64],
+        dy: &[f64],
+        scale: &[f64],
+        c: f64,
+    ) {
+        let n = self.n;
+        let mut f0 = vec![0.0; n];
+        let mut f1 = vec![0.0; n];
+        let y1: Vec<f64> = y.iter().zip(dy).map(|(a, b)| a + b).collect();
+        if system.rhs(t, y, &mut f0).is_err() || system.rhs(t, &y1, &mut f1).is_err() {
+            return;
+        }
+        let mut lin = f0.clone();
+        for j in 0..n {
+            for k in self.jac.col_ptr[j]..self.jac.col_ptr[j + 1] {
+                lin[self.jac.rows[k]] += self.jac.values[k] * dy[j];
+            }
+        }
+        let mut v: Vec<(usize, f64, f64)> = (0..n)
+            .map(|i| (i, c * (f1[i] - lin[i]) / scale[i], c * (f1[i] - f0[i]) / scale[i]))
+            .collect();
+        v.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
+        v.truncate(6);
+        eprintln!(
+            "bdf   nonlinearity of the last correction (row, c(f1-f0-J dy)/scale, c(f1-f0)/scale): {v:?}"
+        );
+        // which rows' nonlinearity drives the next correction: solve for each of the worst rows
+        // alone and measure the correction it causes in the error coordinates
+        let mut all: Vec<(usize, f64)> = (0..n).map(|i| (i, c * (f1[i] - lin[i]))).collect();
+        all.sort_by(|a, b| (b.1 / scale[b.0]).abs().total_cmp(&(a.1 / scale[a.0]).abs()));
+        all.truncate(40);
+        let mut caused = Vec::new();
+        let mut e = vec![0.0; n];
+        for &(i, r) in &all {
+            e.iter_mut().for_each(|x| *x = 0.0);
+            e[i] = r;
+            self.solve(&mut e);
+            system.error_coordinates(y, &mut e);
+            let (k, w) = worst_scaled(&e, scale);
+            caused.push((i, rms(&e, scale), k, w));
+        }
+        caused.sort_by(|a, b| b.1.total_cmp(&a.1));
+        caused.truncate(6);
+        eprintln!("bdf   rows whose nonlinearity drives the next correction (row, |correction|, worst unknown, its share): {caused:?}");
     }
 
     fn factorize(&mut self, mass: &[f64], c: f64) -> Result<(), StepError> {
@@ -661,10 +734,11 @@ impl Bdf {
                         rhs[i] = c * self.f[i] - mass[i] * (psi[i] + dsum[i]);
                     }
                     self.solve(rhs);
-                    let dy_norm = rms(rhs, scale);
+                    let dy_norm = change_norm(system, y, rhs, scale, &mut self.norm_scratch);
                     let rate = dy_norm_old.map(|o| dy_norm / o);
                     if debug_steps() {
-                        let mut v: Vec<(usize, f64)> = rhs
+                        let mut v: Vec<(usize, f64)> = self
+                            .norm_scratch
                             .iter()
                             .zip(scale.iter())
                             .map(|(d, s)| (d / s).abs())
@@ -717,10 +791,11 @@ impl Bdf {
             }
             if !converged {
                 if debug_steps() {
-                    let (imax, emax) = worst_scaled(rhs, scale);
+                    let (imax, emax) = worst_scaled(&self.norm_scratch, scale);
                     eprintln!(
                         "bdf newton failure t={t_new:.6e} h={h:.3e} k={order} after {n_iter} iterations, largest last correction: unknown {imax} ({emax:.3e})"
                     );
+                    self.debug_linearity(system, t_new, y, rhs, scale, c);
                 }
                 self.stats.rejected_steps += 1;
                 self.stats.newton_failures += 1;
@@ -739,9 +814,9 @@ impl Bdf {
             let safety = 0.9 * (2 * NEWTON_MAX_ITER + 1) as f64 / (2 * NEWTON_MAX_ITER + n_iter) as f64;
             system.error_scale(y, rtol, scale);
             let ec = self.error_const[order];
-            let error_norm = ec * rms(dsum, scale);
+            let error_norm = ec * change_norm(system, y, dsum, scale, &mut self.norm_scratch);
             if debug_steps() {
-                let (imax, emax) = worst_scaled(dsum, scale);
+                let (imax, emax) = worst_scaled(&self.norm_scratch, scale);
                 eprintln!(
                     "bdf step t={t_new:.6e} h={h:.3e} k={order} newton={n_iter} err={error_norm:.3e} worst unknown {imax} ({emax:.3e})"
                 );
@@ -785,12 +860,14 @@ impl Bdf {
                 return Ok(self.t);
             }
             let err_m = if order > 1 {
-                self.error_const[order - 1] * rms(&self.d[order][..n], scale)
+                self.error_const[order - 1]
+                    * change_norm(system, y, &self.d[order][..n], scale, &mut self.norm_scratch)
             } else {
                 f64::INFINITY
             };
             let err_p = if order < self.settings.max_order.min(MAX_ORDER) {
-                self.error_const[order + 1] * rms(&self.d[order + 2][..n], scale)
+                self.error_const[order + 1]
+                    * change_norm(system, y, &self.d[order + 2][..n], scale, &mut self.norm_scratch)
             } else {
                 f64::INFINITY
             };

@@ -319,6 +319,13 @@ fn steady_state(sys: &mut System, t: f64, y: &mut Vec<f64>, bdf: &BdfSettings) -
         })?;
         sys.error_scale(&yy, bdf.rtol, &mut scale);
         // converged when an hour at these rates would move no unknown beyond its tolerance
+        // (measured as the integrator measures changes: a lump's by its p and T)
+        for (i, x) in f.iter_mut().enumerate() {
+            if sys.mass()[i] == 0.0 {
+                *x = 0.0;
+            }
+        }
+        sys.error_coordinates(&yy, &mut f);
         let norm = (0..sys.len())
             .filter(|&i| sys.mass()[i] != 0.0)
             .map(|i| (f[i] * 3600.0 / scale[i]).abs())

@@ -128,13 +128,23 @@ pub struct FluidNode {
     pub first_state: usize,
 }
 
-/// Upwinding is smoothed over `|Δp| < 1 Pa` (path properties) and `|ṁ| < 1e-7 kg/s` (carried
-/// enthalpy): a hard switch puts a kink in the flow law exactly at its root when a flow reverses
-/// (thermal expansion in a still circuit does that all the time), and simplified Newton does not
-/// converge on a kink. Inside the bands the carried quantity is a blend of the two ends; energy
-/// and mass stay conserved (what leaves one end enters the other), and outside the bands the law
-/// is pure upwind. The bands are far below any flow or pressure drop that matters thermally.
-pub const UPWIND_BAND_PA: f64 = 1.0;
+/// Upwinding is smoothed over `|Δp| < 10 Pa` (path properties, and the enthalpy carried by
+/// pressure-driven paths: tubes, orifices, check valves) and `|ṁ| < 1e-7 kg/s` (the enthalpy
+/// carried by set-flow devices and pumps): a hard switch puts a kink in the law exactly at its
+/// root when a flow reverses (thermal expansion in a still circuit does that all the time), and
+/// simplified Newton does not converge on a kink. Inside the bands the carried quantity is a
+/// blend of the two ends; energy and mass stay conserved (what leaves one end enters the
+/// other), and outside the bands the law is pure upwind.
+///
+/// Why 10 Pa, and why by Δp: a still liquid circuit's flows are its thermal expansion (1e-6
+/// kg/s here) driven by mPa across tubes that pass 1e-3 kg/s per Pa, while its pressures are
+/// resolved to the pressure tolerance (`atol_pressure_pa + rtol p`, a few Pa). Newton's
+/// iterates swing such a flow by 1e-3..1e-2 kg/s either way, so a band in ṁ would have to be
+/// as wide as real flows; a band in Δp of a few pressure tolerances blends only flows whose
+/// direction the pressures cannot resolve. It changes a flow of 0.08 kg/s through 0.3 m of
+/// 23 mm tube (80 Pa, laminar) not at all. Measured on the TVC mission (1,000 s): 1 Pa / 1e-7
+/// kg/s by ṁ: 8,016 steps, 50 s; 10 Pa by Δp: 2,467 steps, 8 s.
+pub const UPWIND_BAND_PA: f64 = 10.0;
 /// See [`UPWIND_BAND_PA`].
 pub const UPWIND_BAND_KG_PER_S: f64 = 1e-7;
 
@@ -434,6 +444,16 @@ impl Ctx<'_> {
     /// Mass flow `mdot` (kg/s) from fluid node `a` to `b`, carrying the upwind enthalpy.
     pub fn flow(&mut self, a: usize, b: usize, mdot: f64) {
         let w = upwind_weight(mdot, UPWIND_BAND_KG_PER_S);
+        let h = w * self.fluid[a].h + (1.0 - w) * self.fluid[b].h;
+        self.flow_with_enthalpy(a, b, mdot, h);
+    }
+
+    /// Mass flow `mdot` (kg/s) from `a` to `b` that the pressure difference `dp = p_a − p_b`
+    /// drives (tubes, orifices, valves): the carried enthalpy is upwind by the sign of `dp`,
+    /// blended inside `|dp| < UPWIND_BAND_PA`, where the direction of the flow is below the
+    /// resolution of the pressures (see [`UPWIND_BAND_PA`]).
+    pub fn pressure_driven_flow(&mut self, a: usize, b: usize, mdot: f64, dp: f64) {
+        let w = upwind_weight(dp, UPWIND_BAND_PA);
         let h = w * self.fluid[a].h + (1.0 - w) * self.fluid[b].h;
         self.flow_with_enthalpy(a, b, mdot, h);
     }
@@ -1569,6 +1589,58 @@ fn gas_charged_pressure_derivatives(
     (solve(-v, -u), solve(0.0, 1.0))
 }
 
+impl System {
+    /// The linear map of fluid node `i`'s unknowns' changes `(dm, dE)` to the coordinates its
+    /// error scale measures (see [`OdeSystem::error_coordinates`]); `None` for nodes whose
+    /// unknowns are measured as they are.
+    ///
+    /// A lump of own pressure: `(dm, dU) -> (dp, dT)` from `m v(p, T) = V(p)`, `m u(p, T) = U`:
+    /// `(m v_p − V') dp + m v_T dT = −v dm`, `m u_p dp + m u_T dT = dU − u dm` (V' = dV/dp of a
+    /// gas-charged accumulator, 0 at a fixed volume), returned in the scale's units `dp m/K` and
+    /// `dT m c_p`. An open tank: its mass as it is, `dT m c_p = dH − h dm` at its fixed pressure.
+    fn error_map(&self, i: usize, y: &[f64]) -> Option<[[f64; 2]; 2]> {
+        let props = &*self.props;
+        let node = &self.fluid_nodes[i];
+        if !matches!(node.kind, FluidKind::Tank(_) | FluidKind::OpenTank { .. }) {
+            return None;
+        }
+        let s = node.first_state;
+        let (p, t) = self.guesses.borrow()[i];
+        let (m, e) = (y[s], y[s + 1]);
+        if !(m > 0.0) {
+            return None;
+        }
+        match &node.kind {
+            FluidKind::Tank(law) => {
+                let dvdp = match law {
+                    VolumeLaw::GasCharged { .. } => law.gas_volume(p).1,
+                    _ => 0.0,
+                };
+                let cp = props.specific_heat(p, t);
+                let v = props.specific_volume(p, t);
+                let (vt, vp) = (
+                    props.volume_temperature_derivative(p, t),
+                    props.volume_pressure_derivative(p, t),
+                );
+                let (ut, up) = (cp - p * vt, props.enthalpy_pressure_derivative(p, t) - v - p * vp);
+                let (a11, a12, a21, a22) = (m * vp - dvdp, m * vt, m * up, m * ut);
+                let det = a11 * a22 - a12 * a21;
+                if det == 0.0 || !det.is_finite() {
+                    return None;
+                }
+                // [dp, dT] = A⁻¹ [−v dm, dU − u dm]
+                let u = e / m;
+                let dp = [(-v * a22 + a12 * u) / det, -a12 / det];
+                let dt = [(a21 * v - a11 * u) / det, a11 / det];
+                let (kp, kt) = (m * (-vp / v), m * cp);
+                Some([[dp[0] * kp, dp[1] * kp], [dt[0] * kt, dt[1] * kt]])
+            }
+            FluidKind::OpenTank { .. } => Some([[1.0, 0.0], [-e / m, 1.0]]),
+            _ => None,
+        }
+    }
+}
+
 impl OdeSystem for System {
     fn n(&self) -> usize {
         self.n
@@ -1590,14 +1662,25 @@ impl OdeSystem for System {
         let guesses = self.guesses.borrow();
         for (i, node) in self.fluid_nodes.iter().enumerate() {
             let s = node.first_state;
-            if let FluidKind::Tank(_) | FluidKind::OpenTank { .. } = node.kind {
-                // datum-free: m from its pressure resolution, U from m c_p T
-                let (p, t) = guesses[i];
-                let m = y[s].abs();
-                let k = props.bulk_modulus(p, t);
-                let cp = props.specific_heat(p, t);
-                scale[s] = m * (self.settings.atol_pressure_pa + rtol * p.abs()) / k;
-                scale[s + 1] = m * cp * (self.settings.atol_temperature_k + rtol * t);
+            // datum-free, in the units `error_coordinates` maps to: a tank's mass by its
+            // pressure (m/K per Pa), its energy by m c_p per K; an open tank's mass by its level
+            // (the default `atol + rtol m`), its enthalpy by m c_p per K
+            if !matches!(node.kind, FluidKind::Tank(_) | FluidKind::OpenTank { .. }) {
+                continue;
+            }
+            let (p, t) = guesses[i];
+            let m = y[s].abs();
+            let cp = props.specific_heat(p, t);
+            match node.kind {
+                FluidKind::Tank(_) => {
+                    let k = props.bulk_modulus(p, t);
+                    scale[s] = m * (self.settings.atol_pressure_pa + rtol * p.abs()) / k;
+                    scale[s + 1] = m * cp * (self.settings.atol_temperature_k + rtol * t);
+                }
+                FluidKind::OpenTank { .. } => {
+                    scale[s + 1] = m * cp * (self.settings.atol_temperature_k + rtol * t);
+                }
+                _ => {}
             }
         }
         for node in &self.thermal_nodes {
@@ -1605,6 +1688,32 @@ impl OdeSystem for System {
                 let s = node.first_state;
                 let t = c.temperature(y[s]);
                 scale[s] = c.at(t).abs() * (self.settings.atol_temperature_k + rtol * t.abs());
+            }
+        }
+    }
+    fn error_coordinates(&self, y: &[f64], dy: &mut [f64]) {
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            let s = node.first_state;
+            if let Some(a) = self.error_map(i, y) {
+                let (dm, de) = (dy[s], dy[s + 1]);
+                dy[s] = a[0][0] * dm + a[0][1] * de;
+                dy[s + 1] = a[1][0] * dm + a[1][1] * de;
+            }
+        }
+    }
+    fn limit_fd_steps(&self, y: &[f64], scale: &[f64], share: f64, steps: &mut [f64]) {
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            let s = node.first_state;
+            if let Some(a) = self.error_map(i, y) {
+                // each column's step moves no error coordinate by more than `share` of its scale
+                for c in 0..2 {
+                    for r in 0..2 {
+                        let effect = (a[r][c] * steps[s + c]).abs();
+                        if effect > share * scale[s + r] {
+                            steps[s + c] *= share * scale[s + r] / effect;
+                        }
+                    }
+                }
             }
         }
     }

@@ -54,7 +54,7 @@ impl Component for CheckValve {
         let opening = smoothstep((dp - self.crack_pa) / (self.full_open_pa - self.crack_pa));
         let mdot = orifice_flow(opening * self.cda_m2, rho, dp, self.transition_pa)
             + self.leakage_m3_per_s_pa * rho * dp;
-        ctx.flow(self.a, self.b, mdot);
+        ctx.pressure_driven_flow(self.a, self.b, mdot, dp);
         ctx.output(&[mdot, opening]);
         Ok(())
     }

@@ -43,7 +43,7 @@ impl Component for Orifice {
         let (dp, rho) = ctx.path_state(self.a, self.b);
         let cda = super::value(self.cda_m2, ctx.signals).max(0.0);
         let mdot = orifice_flow(cda, rho, dp, self.transition_pa);
-        ctx.flow(self.a, self.b, mdot);
+        ctx.pressure_driven_flow(self.a, self.b, mdot, dp);
         ctx.output(&[mdot, dp]);
         Ok(())
     }

@@ -152,7 +152,7 @@ impl Component for Stube {
         let guess = f64::from_bits(self.last_flow.load(Relaxed));
         let mdot = self.geometry.flow_from(dp, up.rho, mu, Some(guess));
         self.last_flow.store(mdot.to_bits(), Relaxed);
-        ctx.flow(self.a, self.b, mdot);
+        ctx.pressure_driven_flow(self.a, self.b, mdot, dp);
         ctx.output(&[mdot, mdot / up.rho, dp]);
         Ok(())
     }
