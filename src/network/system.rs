@@ -1569,7 +1569,15 @@ fn gas_charged_pressure_derivatives(
     p: f64,
     t: f64,
 ) -> (f64, f64) {
-    let (_, dvdp) = law.gas_volume(p);
+    let d = state_sensitivities(props, law.gas_volume(p).1, m, props.internal_energy(p, t), p, t);
+    (d[0][0], d[0][1])
+}
+
+/// `[[∂p/∂m, ∂p/∂U], [∂T/∂m, ∂T/∂U]]` of a liquid lump of mass m and internal energy U = m u
+/// at (p, T), whose volume V(p) has slope `dvdp` (0 at a fixed volume): from `m v(p, T) = V(p)`
+/// and `m u(p, T) = U`, `(m v_p − V') dp + m v_T dT = −v dm`, `m u_p dp + m u_T dT = dU − u dm`.
+/// Non-finite where the system is singular.
+fn state_sensitivities(props: &dyn Fluid, dvdp: f64, m: f64, u: f64, p: f64, t: f64) -> [[f64; 2]; 2] {
     let v = props.specific_volume(p, t);
     let (vt, vp) = (
         props.volume_temperature_derivative(p, t),
@@ -1580,13 +1588,12 @@ fn gas_charged_pressure_derivatives(
         props.enthalpy_pressure_derivative(p, t),
     );
     let (ut, up) = (ht - p * vt, hp - v - p * vp);
-    // residuals r1 = m v − V(p), r2 = m u − U; A [dp, dT] = −∂r/∂(m,U) [dm, dU]
-    let a = [[m * vp - dvdp, m * vt], [m * up, m * ut]];
-    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
-    let u = props.internal_energy(p, t);
-    // ∂r/∂m = [v, u], ∂r/∂U = [0, −1]
-    let solve = |b0: f64, b1: f64| (b0 * a[1][1] - a[0][1] * b1) / det;
-    (solve(-v, -u), solve(0.0, 1.0))
+    let (a11, a12, a21, a22) = (m * vp - dvdp, m * vt, m * up, m * ut);
+    let det = a11 * a22 - a12 * a21;
+    // right-hand sides: [−v, −u] per unit dm, [0, 1] per unit dU
+    let dp = |b0: f64, b1: f64| (b0 * a22 - a12 * b1) / det;
+    let dt = |b0: f64, b1: f64| (a11 * b1 - a21 * b0) / det;
+    [[dp(-v, -u), dp(0.0, 1.0)], [dt(-v, -u), dt(0.0, 1.0)]]
 }
 
 impl System {
@@ -1594,10 +1601,9 @@ impl System {
     /// error scale measures (see [`OdeSystem::error_coordinates`]); `None` for nodes whose
     /// unknowns are measured as they are.
     ///
-    /// A lump of own pressure: `(dm, dU) -> (dp, dT)` from `m v(p, T) = V(p)`, `m u(p, T) = U`:
-    /// `(m v_p − V') dp + m v_T dT = −v dm`, `m u_p dp + m u_T dT = dU − u dm` (V' = dV/dp of a
-    /// gas-charged accumulator, 0 at a fixed volume), returned in the scale's units `dp m/K` and
-    /// `dT m c_p`. An open tank: its mass as it is, `dT m c_p = dH − h dm` at its fixed pressure.
+    /// A lump of own pressure: `(dm, dU) -> (dp, dT)` by [`state_sensitivities`], in the
+    /// scale's units `dp m/K` and `dT m c_p`. An open tank: its mass as it is, and
+    /// `dT m c_p = dH − h dm` at its fixed pressure.
     fn error_map(&self, i: usize, y: &[f64]) -> Option<[[f64; 2]; 2]> {
         let props = &*self.props;
         let node = &self.fluid_nodes[i];
@@ -1612,28 +1618,12 @@ impl System {
         }
         match &node.kind {
             FluidKind::Tank(law) => {
-                let dvdp = match law {
-                    VolumeLaw::GasCharged { .. } => law.gas_volume(p).1,
-                    _ => 0.0,
-                };
-                let cp = props.specific_heat(p, t);
-                let v = props.specific_volume(p, t);
-                let (vt, vp) = (
-                    props.volume_temperature_derivative(p, t),
-                    props.volume_pressure_derivative(p, t),
-                );
-                let (ut, up) = (cp - p * vt, props.enthalpy_pressure_derivative(p, t) - v - p * vp);
-                let (a11, a12, a21, a22) = (m * vp - dvdp, m * vt, m * up, m * ut);
-                let det = a11 * a22 - a12 * a21;
-                if det == 0.0 || !det.is_finite() {
+                let d = state_sensitivities(props, law.gas_volume(p).1, m, e / m, p, t);
+                if !d.iter().flatten().all(|x| x.is_finite()) {
                     return None;
                 }
-                // [dp, dT] = A⁻¹ [−v dm, dU − u dm]
-                let u = e / m;
-                let dp = [(-v * a22 + a12 * u) / det, -a12 / det];
-                let dt = [(a21 * v - a11 * u) / det, a11 / det];
-                let (kp, kt) = (m * (-vp / v), m * cp);
-                Some([[dp[0] * kp, dp[1] * kp], [dt[0] * kt, dt[1] * kt]])
+                let (kp, kt) = (m / props.bulk_modulus(p, t), m * props.specific_heat(p, t));
+                Some([[d[0][0] * kp, d[0][1] * kp], [d[1][0] * kt, d[1][1] * kt]])
             }
             FluidKind::OpenTank { .. } => Some([[1.0, 0.0], [-e / m, 1.0]]),
             _ => None,
