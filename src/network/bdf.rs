@@ -80,6 +80,25 @@ pub trait OdeSystem {
     /// lump's energy step at fixed mass moves its pressure by αK/(m c_v) per joule: a step of
     /// 1 % of the energy's scale is several pressure scales.
     fn limit_fd_steps(&self, _y: &[f64], _scale: &[f64], _share: f64, _steps: &mut [f64]) {}
+    /// Pairs of unknowns `(j, j + 1)` whose Jacobian is taken along their error coordinates
+    /// instead of along the unknowns (default: none). See [`OdeSystem::coordinate_map`].
+    fn coordinate_blocks(&self) -> Vec<usize> {
+        Vec::new()
+    }
+    /// The 2×2 map `A` from a change of the pair of unknowns starting at `j` to the change of
+    /// its error coordinates at `y` (the map [`OdeSystem::error_coordinates`] applies), or
+    /// `None` where it is not defined (the pair then uses its own unknowns).
+    ///
+    /// Why: a liquid lump of mass m and internal energy U has a pressure `p(m, U)` with
+    /// `∂p/∂m ≈ K/m` and `∂p/∂U ≈ αK/(m c_v)`, so every flow it drives has columns of size
+    /// `G K/m` in m and in U which cancel to the small `G dp` of a real change. A secant or a
+    /// reused column that is off by 0.1 % (a viscosity that moved with the temperature) is then
+    /// off by more than the whole change, and the simplified Newton iteration diverges. Columns
+    /// taken along `dp` and `dT` carry the flow's real sensitivity, and their errors scale with
+    /// the change they describe.
+    fn coordinate_map(&self, _y: &[f64], _j: usize) -> Option<[[f64; 2]; 2]> {
+        None
+    }
     /// `f(t, y)`.
     fn rhs(&mut self, t: f64, y: &[f64], f: &mut [f64]) -> Result<(), EvalError>;
     /// `g(t, y)`.
@@ -167,17 +186,39 @@ struct Jacobian {
     colors: Vec<Vec<usize>>,
     symbolic: Option<SymbolicLu<usize>>,
     symbolic_matrix: Option<SymbolicSparseColMat<usize>>,
+    /// First unknown of each coordinate block (see [`OdeSystem::coordinate_map`]).
+    blocks: Vec<usize>,
+    /// `block_of[j]`: the block that unknown `j` starts or ends, and which of the two it is.
+    block_of: Vec<Option<(usize, usize)>>,
+    /// Per block, the basis `E = A⁻¹` the columns were taken along (identity where `A` was
+    /// not defined): `dy = E dz` for a change `dz` of the error coordinates.
+    basis: Vec<[[f64; 2]; 2]>,
 }
 
+const IDENTITY2: [[f64; 2]; 2] = [[1.0, 0.0], [0.0, 1.0]];
+
 impl Jacobian {
-    fn new(pattern: &[Vec<usize>], n: usize) -> Self {
+    fn new(pattern: &[Vec<usize>], n: usize, blocks: Vec<usize>) -> Self {
+        let mut block_of = vec![None; n];
+        for (b, &j) in blocks.iter().enumerate() {
+            block_of[j] = Some((b, 0));
+            block_of[j + 1] = Some((b, 1));
+        }
         let mut col_ptr = vec![0usize];
         let mut rows = Vec::new();
         for j in 0..n {
             let mut col: Vec<usize> = if dense_debug() {
                 (0..n).collect()
             } else {
-                pattern[j].iter().copied().filter(|&r| r < n).collect()
+                // a block's columns are directions that move both of its unknowns
+                let own = |k: usize| pattern[k].iter().copied().filter(|&r| r < n);
+                match block_of[j] {
+                    Some((b, _)) => own(blocks[b])
+                        .chain(own(blocks[b] + 1))
+                        .chain([blocks[b], blocks[b] + 1])
+                        .collect(),
+                    None => own(j).collect(),
+                }
             };
             col.push(j);
             col.sort_unstable();
@@ -212,6 +253,7 @@ impl Jacobian {
         } else {
             (None, None)
         };
+        let basis = vec![IDENTITY2; blocks.len()];
         Self {
             col_ptr,
             rows,
@@ -219,6 +261,59 @@ impl Jacobian {
             colors,
             symbolic,
             symbolic_matrix,
+            blocks,
+            block_of,
+            basis,
+        }
+    }
+
+    /// `dz -> dy = E dz` in place (block by block).
+    fn to_unknowns(&self, v: &mut [f64]) {
+        for (b, &j) in self.blocks.iter().enumerate() {
+            let e = &self.basis[b];
+            let (z0, z1) = (v[j], v[j + 1]);
+            v[j] = e[0][0] * z0 + e[0][1] * z1;
+            v[j + 1] = e[1][0] * z0 + e[1][1] * z1;
+        }
+    }
+
+    /// `dy -> dz = E⁻¹ dy` in place.
+    fn to_coordinates(&self, v: &mut [f64]) {
+        for (b, &j) in self.blocks.iter().enumerate() {
+            let e = &self.basis[b];
+            let det = e[0][0] * e[1][1] - e[0][1] * e[1][0];
+            let (y0, y1) = (v[j], v[j + 1]);
+            v[j] = (e[1][1] * y0 - e[0][1] * y1) / det;
+            v[j + 1] = (e[0][0] * y1 - e[1][0] * y0) / det;
+        }
+    }
+
+    /// `J dy` of the stored Jacobian (columns along the basis) for a change `dy` of the unknowns.
+    fn times(&self, dy: &[f64]) -> Vec<f64> {
+        let mut dz = dy.to_vec();
+        self.to_coordinates(&mut dz);
+        let mut out = vec![0.0; dz.len()];
+        for (j, z) in dz.iter().enumerate() {
+            for k in self.col_ptr[j]..self.col_ptr[j + 1] {
+                out[self.rows[k]] += self.values[k] * z;
+            }
+        }
+        out
+    }
+
+    /// Entry `(r, j)` of `M E`: the mass matrix in the basis the columns were taken along.
+    fn mass_in_basis(&self, mass: &[f64], r: usize, j: usize) -> f64 {
+        match self.block_of[j] {
+            Some((b, c)) => {
+                let first = self.blocks[b];
+                if r == first || r == first + 1 {
+                    mass[r] * self.basis[b][r - first][c]
+                } else {
+                    0.0
+                }
+            }
+            None if r == j => mass[j],
+            None => 0.0,
         }
     }
 }
@@ -342,7 +437,7 @@ impl Bdf {
             error_const[k] = 1.0 / (k as f64 + 1.0);
         }
         error_const[0] = 1.0;
-        let jac = Jacobian::new(system.pattern(), n);
+        let jac = Jacobian::new(system.pattern(), n, system.coordinate_blocks());
         let mut bdf = Self {
             n,
             nq,
@@ -508,12 +603,47 @@ impl Bdf {
             .map(|j| (f64::EPSILON.sqrt() * y[j].abs().max(scale[j])).min(FD_MAX_SCALE_SHARE * scale[j]))
             .collect();
         system.limit_fd_steps(y, &scale, FD_MAX_SCALE_SHARE, &mut steps);
+        // blocks: columns along E = A⁻¹, a step of `share` of each error coordinate's scale
+        let blocks = std::mem::take(&mut self.jac.blocks);
+        for (b, &j) in blocks.iter().enumerate() {
+            self.jac.basis[b] = match system.coordinate_map(y, j) {
+                Some(a) => {
+                    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+                    let e = [[a[1][1] / det, -a[0][1] / det], [-a[1][0] / det, a[0][0] / det]];
+                    if det.is_finite() && det != 0.0 && e.iter().flatten().all(|x| x.is_finite()) {
+                        e
+                    } else {
+                        IDENTITY2
+                    }
+                }
+                None => IDENTITY2,
+            };
+            if self.jac.basis[b] != IDENTITY2 {
+                steps[j] = FD_MAX_SCALE_SHARE * scale[j];
+                steps[j + 1] = FD_MAX_SCALE_SHARE * scale[j + 1];
+            }
+        }
+        self.jac.blocks = blocks;
         let colors = std::mem::take(&mut self.jac.colors);
         for group in &colors {
             for &j in group {
-                let step = steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
-                yp[j] = y[j] + step;
-                dy[j] = yp[j] - y[j];
+                match self.jac.block_of[j] {
+                    Some((b, c)) if self.jac.basis[b] != IDENTITY2 => {
+                        // a direction moving both unknowns of the block; dz = the step itself
+                        let first = self.jac.blocks[b];
+                        let e = self.jac.basis[b];
+                        let dz = steps[j].max(1e-300);
+                        for r in 0..2 {
+                            yp[first + r] = y[first + r] + dz * e[r][c];
+                        }
+                        dy[j] = dz;
+                    }
+                    _ => {
+                        let step = steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
+                        yp[j] = y[j] + step;
+                        dy[j] = yp[j] - y[j];
+                    }
+                }
                 for &r in &self.jac.rows[self.jac.col_ptr[j]..self.jac.col_ptr[j + 1]] {
                     row_col[r] = j;
                 }
@@ -531,7 +661,14 @@ impl Bdf {
                         self.jac.values[k] = (f1[r] - f0[r]) / dy[j];
                     }
                 }
-                yp[j] = y[j];
+                match self.jac.block_of[j] {
+                    Some((b, _)) => {
+                        let first = self.jac.blocks[b];
+                        yp[first] = y[first];
+                        yp[first + 1] = y[first + 1];
+                    }
+                    None => yp[j] = y[j],
+                }
             }
         }
         self.jac.colors = colors;
@@ -559,12 +696,25 @@ impl Bdf {
         if system.rhs(t, y, &mut f0).is_err() || system.rhs(t, &y1, &mut f1).is_err() {
             return;
         }
-        let mut lin = f0.clone();
-        for j in 0..n {
-            for k in self.jac.col_ptr[j]..self.jac.col_ptr[j + 1] {
-                lin[self.jac.rows[k]] += self.jac.values[k] * dy[j];
+        let mut lin = self.jac.times(dy);
+        lin.iter_mut().zip(&f0).for_each(|(l, f)| *l += f);
+        // how the remainder scales along the correction: as s² for a smooth function, as s for
+        // a kink or a wrong Jacobian column
+        let mut along = Vec::new();
+        for s in [1.0, 0.5, 0.25, 0.125] {
+            let ys: Vec<f64> = y.iter().zip(dy).map(|(a, b)| a + s * b).collect();
+            let mut fs = vec![0.0; n];
+            if system.rhs(t, &ys, &mut fs).is_err() {
+                break;
             }
+            let (row, worst) = (0..n)
+                .map(|i| (i, (c * (fs[i] - f0[i] - s * (lin[i] - f0[i])) / scale[i]).abs()))
+                .fold((0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+            along.push((s, row, worst));
         }
+        eprintln!(
+            "bdf   remainder along the correction (s, row, max |c(f(y+s dy)-f(y)-s J dy)|/scale): {along:?}"
+        );
         let mut v: Vec<(usize, f64, f64)> = (0..n)
             .map(|i| (i, c * (f1[i] - lin[i]) / scale[i], c * (f1[i] - f0[i]) / scale[i]))
             .collect();
@@ -602,7 +752,7 @@ impl Bdf {
             for j in 0..n {
                 for k in jac.col_ptr[j]..jac.col_ptr[j + 1] {
                     let r = jac.rows[k];
-                    vals[k] = -c * jac.values[k] + if r == j { mass[j] } else { 0.0 };
+                    vals[k] = -c * jac.values[k] + jac.mass_in_basis(mass, r, j);
                 }
             }
             let mat = SparseColMatRef::new(smat.as_ref(), &vals);
@@ -614,9 +764,9 @@ impl Bdf {
             let mut a = Mat::<f64>::zeros(n, n);
             for j in 0..n {
                 for k in jac.col_ptr[j]..jac.col_ptr[j + 1] {
-                    a[(jac.rows[k], j)] = -c * jac.values[k];
+                    let r = jac.rows[k];
+                    a[(r, j)] = -c * jac.values[k] + jac.mass_in_basis(mass, r, j);
                 }
-                a[(j, j)] += mass[j];
             }
             Factor::Dense(a.partial_piv_lu())
         };
@@ -639,6 +789,8 @@ impl Bdf {
         for i in 0..n {
             rhs[i] = b[(i, 0)];
         }
+        // the matrix is M E − c J E: its solution is the change of the error coordinates
+        self.jac.to_unknowns(rhs);
     }
 
     /// Take one step, never past `t_stop`. Returns the new time.

@@ -1691,6 +1691,17 @@ impl OdeSystem for System {
             }
         }
     }
+    fn coordinate_blocks(&self) -> Vec<usize> {
+        self.fluid_nodes
+            .iter()
+            .filter(|n| matches!(n.kind, FluidKind::Tank(_) | FluidKind::OpenTank { .. }))
+            .map(|n| n.first_state)
+            .collect()
+    }
+    fn coordinate_map(&self, y: &[f64], j: usize) -> Option<[[f64; 2]; 2]> {
+        let i = self.fluid_nodes.iter().position(|n| n.first_state == j)?;
+        self.error_map(i, y)
+    }
     fn limit_fd_steps(&self, y: &[f64], scale: &[f64], share: f64, steps: &mut [f64]) {
         for (i, node) in self.fluid_nodes.iter().enumerate() {
             let s = node.first_state;
