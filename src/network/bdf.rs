@@ -44,7 +44,9 @@ const DENSE_LIMIT: usize = 160;
 /// laws (drops of mPa in a still circuit). The secant columns are then off by 1e-4 to 3e-3,
 /// which the very stiff Newton matrix (entries ~1e7 in scaled units) turns into a simplified
 /// Newton iteration that diverges even with a fresh Jacobian. An increment well inside the
-/// scale keeps the columns to the local derivative; the floor keeps it clear of round-off.
+/// scale keeps the columns to the local derivative; the floor keeps it clear of round-off. The
+/// columns of a coordinate block ([`OdeSystem::coordinate_map`]) step exactly this share of
+/// each coordinate's scale.
 const FD_MAX_SCALE_SHARE: f64 = 0.01;
 /// Smallest increment, in units of `ε·|y_j|` (round-off floor of the difference quotient).
 const FD_MIN_ULPS: f64 = 1e3;
@@ -75,11 +77,6 @@ pub trait OdeSystem {
     /// and internal energy measures a change by the pressure and temperature change it makes:
     /// a cooling lump's mass change that keeps its pressure is no error of the pressure.
     fn error_coordinates(&self, _y: &[f64], _dy: &mut [f64]) {}
-    /// Shrink finite-difference steps so that no column's step moves an error coordinate by
-    /// more than `share` of its scale (default: the steps are measured as they are). A liquid
-    /// lump's energy step at fixed mass moves its pressure by αK/(m c_v) per joule: a step of
-    /// 1 % of the energy's scale is several pressure scales.
-    fn limit_fd_steps(&self, _y: &[f64], _scale: &[f64], _share: f64, _steps: &mut [f64]) {}
     /// Pairs of unknowns `(j, j + 1)` whose Jacobian is taken along their error coordinates
     /// instead of along the unknowns (default: none). See [`OdeSystem::coordinate_map`].
     fn coordinate_blocks(&self) -> Vec<usize> {
@@ -190,12 +187,10 @@ struct Jacobian {
     blocks: Vec<usize>,
     /// `block_of[j]`: the block that unknown `j` starts or ends, and which of the two it is.
     block_of: Vec<Option<(usize, usize)>>,
-    /// Per block, the basis `E = A⁻¹` the columns were taken along (identity where `A` was
-    /// not defined): `dy = E dz` for a change `dz` of the error coordinates.
-    basis: Vec<[[f64; 2]; 2]>,
+    /// Per block, the basis `E = A⁻¹` the columns were taken along (`None`: along the
+    /// unknowns, where `A` was not defined): `dy = E dz` for a change `dz` of the coordinates.
+    basis: Vec<Option<[[f64; 2]; 2]>>,
 }
-
-const IDENTITY2: [[f64; 2]; 2] = [[1.0, 0.0], [0.0, 1.0]];
 
 impl Jacobian {
     fn new(pattern: &[Vec<usize>], n: usize, blocks: Vec<usize>) -> Self {
@@ -253,7 +248,7 @@ impl Jacobian {
         } else {
             (None, None)
         };
-        let basis = vec![IDENTITY2; blocks.len()];
+        let basis = vec![None; blocks.len()];
         Self {
             col_ptr,
             rows,
@@ -269,8 +264,8 @@ impl Jacobian {
 
     /// `dz -> dy = E dz` in place (block by block).
     fn to_unknowns(&self, v: &mut [f64]) {
-        for (b, &j) in self.blocks.iter().enumerate() {
-            let e = &self.basis[b];
+        for (&j, e) in self.blocks.iter().zip(&self.basis) {
+            let Some(e) = e else { continue };
             let (z0, z1) = (v[j], v[j + 1]);
             v[j] = e[0][0] * z0 + e[0][1] * z1;
             v[j + 1] = e[1][0] * z0 + e[1][1] * z1;
@@ -279,8 +274,8 @@ impl Jacobian {
 
     /// `dy -> dz = E⁻¹ dy` in place.
     fn to_coordinates(&self, v: &mut [f64]) {
-        for (b, &j) in self.blocks.iter().enumerate() {
-            let e = &self.basis[b];
+        for (&j, e) in self.blocks.iter().zip(&self.basis) {
+            let Some(e) = e else { continue };
             let det = e[0][0] * e[1][1] - e[0][1] * e[1][0];
             let (y0, y1) = (v[j], v[j + 1]);
             v[j] = (e[1][1] * y0 - e[0][1] * y1) / det;
@@ -303,15 +298,9 @@ impl Jacobian {
 
     /// Entry `(r, j)` of `M E`: the mass matrix in the basis the columns were taken along.
     fn mass_in_basis(&self, mass: &[f64], r: usize, j: usize) -> f64 {
-        match self.block_of[j] {
-            Some((b, c)) => {
-                let first = self.blocks[b];
-                if r == first || r == first + 1 {
-                    mass[r] * self.basis[b][r - first][c]
-                } else {
-                    0.0
-                }
-            }
+        match self.block_of[j].and_then(|(b, c)| Some((self.blocks[b], self.basis[b]?, c))) {
+            Some((first, e, c)) if r == first || r == first + 1 => mass[r] * e[r - first][c],
+            Some(_) => 0.0,
             None if r == j => mass[j],
             None => 0.0,
         }
@@ -602,23 +591,15 @@ impl Bdf {
         let mut steps: Vec<f64> = (0..n)
             .map(|j| (f64::EPSILON.sqrt() * y[j].abs().max(scale[j])).min(FD_MAX_SCALE_SHARE * scale[j]))
             .collect();
-        system.limit_fd_steps(y, &scale, FD_MAX_SCALE_SHARE, &mut steps);
         // blocks: columns along E = A⁻¹, a step of `share` of each error coordinate's scale
         let blocks = std::mem::take(&mut self.jac.blocks);
         for (b, &j) in blocks.iter().enumerate() {
-            self.jac.basis[b] = match system.coordinate_map(y, j) {
-                Some(a) => {
-                    let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
-                    let e = [[a[1][1] / det, -a[0][1] / det], [-a[1][0] / det, a[0][0] / det]];
-                    if det.is_finite() && det != 0.0 && e.iter().flatten().all(|x| x.is_finite()) {
-                        e
-                    } else {
-                        IDENTITY2
-                    }
-                }
-                None => IDENTITY2,
-            };
-            if self.jac.basis[b] != IDENTITY2 {
+            self.jac.basis[b] = system.coordinate_map(y, j).and_then(|a| {
+                let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
+                let e = [[a[1][1] / det, -a[0][1] / det], [-a[1][0] / det, a[0][0] / det]];
+                (det != 0.0 && e.iter().flatten().all(|x| x.is_finite())).then_some(e)
+            });
+            if self.jac.basis[b].is_some() {
                 steps[j] = FD_MAX_SCALE_SHARE * scale[j];
                 steps[j + 1] = FD_MAX_SCALE_SHARE * scale[j + 1];
             }
@@ -627,11 +608,11 @@ impl Bdf {
         let colors = std::mem::take(&mut self.jac.colors);
         for group in &colors {
             for &j in group {
-                match self.jac.block_of[j] {
-                    Some((b, c)) if self.jac.basis[b] != IDENTITY2 => {
+                match self.jac.block_of[j]
+                    .and_then(|(b, c)| Some((self.jac.blocks[b], self.jac.basis[b]?, c)))
+                {
+                    Some((first, e, c)) => {
                         // a direction moving both unknowns of the block; dz = the step itself
-                        let first = self.jac.blocks[b];
-                        let e = self.jac.basis[b];
                         let dz = steps[j].max(1e-300);
                         for r in 0..2 {
                             yp[first + r] = y[first + r] + dz * e[r][c];
@@ -854,13 +835,22 @@ impl Bdf {
             system.error_scale(&y_pred[..n], rtol, scale);
             let c = h / self.alpha[order];
             // Simplified Newton.
-            let mut converged;
+            let mut converged = false;
             let mut n_iter = 0;
             let mut eval_failed = None;
+            // a state the right-hand side rejects at the predictor (an accumulator extrapolated
+            // past its oil-volume floor) fails the step like a diverging Newton iteration
+            let jacobian_failed = |e: StepError| match e {
+                StepError::Eval { error, .. } => Ok(error),
+                other => Err(other),
+            };
             loop {
                 if self.factor.is_none() || self.factor_c != c {
                     if self.need_jacobian {
-                        self.evaluate_jacobian(system, t_new, &y_pred[..n])?;
+                        if let Err(e) = self.evaluate_jacobian(system, t_new, &y_pred[..n]) {
+                            eval_failed = Some(jacobian_failed(e)?);
+                            break;
+                        }
                         self.need_jacobian = false;
                     }
                     self.factorize(mass, c)?;
@@ -938,7 +928,11 @@ impl Bdf {
                 if self.jac_current {
                     break;
                 }
-                self.evaluate_jacobian(system, t_new, &y_pred[..n])?;
+                if let Err(e) = self.evaluate_jacobian(system, t_new, &y_pred[..n]) {
+                    eval_failed = Some(jacobian_failed(e)?);
+                    self.need_jacobian = true;
+                    break;
+                }
                 eval_failed = None;
             }
             if !converged {
@@ -951,6 +945,9 @@ impl Bdf {
                 }
                 self.stats.rejected_steps += 1;
                 self.stats.newton_failures += 1;
+                // the Jacobian belongs to this predictor; the next one (a shorter step) may
+                // need its own
+                self.jac_current = false;
                 let factor = 0.5;
                 self.h_abs *= factor;
                 change_d(&mut self.d, self.order, factor);

@@ -1514,8 +1514,15 @@ fn inversion_error(name: &str, m: f64, e: f64) -> EvalError {
     }
 }
 
-/// (p, T) of a gas-charged oil volume with mass m and internal energy U: solve
-/// `m v(p,T) = V(p)`, `m u(p,T) = U` by Newton.
+/// The state (p, T) of a gas-charged accumulator's oil of mass m and internal energy U.
+///
+/// At a pressure p the energy fixes T (`u(p, T) = U/m`, a well-conditioned scalar solve), and
+/// the volume balance `r(p) = m v(p, T(p)) − V(p)` decreases monotonically in p: the oil
+/// shrinks and the gas side takes more. r has a kink where the oil volume reaches its floor
+/// `V_min` (the liquid side below it is ~K/p stiffer than the gas side above it), across which
+/// a plain Newton iteration on (p, T) oscillates; so Newton on r is kept inside a bracket that
+/// every evaluation narrows, with a bisection (geometric, p spans decades) when Newton leaves
+/// it.
 fn gas_charged_state(
     props: &dyn Fluid,
     law: &VolumeLaw,
@@ -1523,39 +1530,61 @@ fn gas_charged_state(
     u_total: f64,
     guess: (f64, f64),
 ) -> Option<(f64, f64)> {
-    let (mut p, mut t) = guess;
     let u = u_total / m;
-    for _ in 0..60 {
+    // r(p), dr/dp and T(p)
+    let eval = |p: f64, t_guess: f64| -> Option<(f64, f64, f64)> {
+        let t = props.temperature_from_internal_energy(p, u, t_guess)?;
         let (vol, dvdp) = law.gas_volume(p);
         let v = props.specific_volume(p, t);
-        let r1 = m * v - vol;
-        let r2 = props.internal_energy(p, t) - u;
         let (vt, vp) = (
             props.volume_temperature_derivative(p, t),
             props.volume_pressure_derivative(p, t),
         );
-        let (ht, hp) = (
-            props.specific_heat(p, t),
-            props.enthalpy_pressure_derivative(p, t),
-        );
-        let (ut, up) = (ht - p * vt, hp - v - p * vp);
-        let a11 = m * vp - dvdp;
-        let a12 = m * vt;
-        let det = a11 * ut - a12 * up;
-        if det == 0.0 || !det.is_finite() {
-            return None;
-        }
-        let dp = (r1 * ut - a12 * r2) / det;
-        let dt = (a11 * r2 - up * r1) / det;
-        // damp pressure steps (the volume law is very soft near the precharge)
-        let dp = dp.clamp(-0.5 * p, 0.5 * p);
-        p -= dp;
-        t -= dt;
-        if !(p > 0.0) || !(t > 0.0) {
-            return None;
-        }
-        if dp.abs() < 1e-10 * p && dt.abs() < 1e-12 * t {
+        let ut = props.specific_heat(p, t) - p * vt;
+        let up = props.enthalpy_pressure_derivative(p, t) - v - p * vp;
+        let dr = m * (vp - vt * up / ut) - dvdp;
+        Some((m * v - vol, dr, t))
+    };
+    let (mut p, mut t) = guess;
+    if !(p > 0.0) || !(t > 0.0) {
+        return None;
+    }
+    let (mut lo, mut hi) = (0.0f64, f64::INFINITY);
+    for _ in 0..200 {
+        let Some((r, dr, tt)) = eval(p, t) else {
+            // no state at p (a liquid compressed past its model): only from a Newton step
+            // beyond the bracket's upper end; come back towards the bracket
+            if p <= lo || !(p > 0.0) {
+                return None;
+            }
+            hi = p;
+            p = if lo > 0.0 { (lo * hi).sqrt() } else { 0.5 * hi };
+            continue;
+        };
+        t = tt;
+        if r == 0.0 {
             return Some((p, t));
+        }
+        // r > 0: more oil than room at p, the pressure is higher
+        if r > 0.0 {
+            lo = p;
+        } else {
+            hi = p;
+        }
+        let newton = p - r / dr;
+        let next = if dr < 0.0 && newton > lo && newton < hi && newton < 10.0 * p && newton > 0.1 * p {
+            newton
+        } else if hi.is_finite() && lo > 0.0 {
+            (lo * hi).sqrt()
+        } else if hi.is_finite() {
+            0.5 * hi
+        } else {
+            2.0 * lo
+        };
+        let step = (next - p).abs();
+        p = next;
+        if step <= 1e-13 * p || (hi - lo) <= 1e-13 * p {
+            return eval(p, t).map(|(_, _, t)| (p, t));
         }
     }
     None
@@ -1702,22 +1731,6 @@ impl OdeSystem for System {
         let i = self.fluid_nodes.iter().position(|n| n.first_state == j)?;
         self.error_map(i, y)
     }
-    fn limit_fd_steps(&self, y: &[f64], scale: &[f64], share: f64, steps: &mut [f64]) {
-        for (i, node) in self.fluid_nodes.iter().enumerate() {
-            let s = node.first_state;
-            if let Some(a) = self.error_map(i, y) {
-                // each column's step moves no error coordinate by more than `share` of its scale
-                for c in 0..2 {
-                    for r in 0..2 {
-                        let effect = (a[r][c] * steps[s + c]).abs();
-                        if effect > share * scale[s + r] {
-                            steps[s + c] *= share * scale[s + r] / effect;
-                        }
-                    }
-                }
-            }
-        }
-    }
     fn rhs(&mut self, t: f64, y: &[f64], f: &mut [f64]) -> Result<(), EvalError> {
         self.evaluate(t, y, f, None, None)
     }
@@ -1732,7 +1745,50 @@ impl OdeSystem for System {
 
 #[cfg(test)]
 mod tests {
-    use super::{Capacitance, CapacitanceTable};
+    use super::{gas_charged_state, Capacitance, CapacitanceTable, VolumeLaw};
+    use crate::network::fluid::{Fluid, LinearLiquid};
+
+    /// The accumulator's (m, U) -> (p, T) inversion recovers the state it was made from, on the
+    /// liquid side of the oil-volume floor, at the floor's kink, and on the gas side, from
+    /// guesses on either side (the kink made the plain Newton iteration on (p, T) fail at the
+    /// TVC gimbal check's start). Expected values: the constructed states themselves.
+    #[test]
+    fn gas_charged_inversion_crosses_the_volume_floor() {
+        let oil = LinearLiquid::builtin("mil-prf-83282").unwrap();
+        let (v0, p0, n, vmin) = (6.55e-4, 1.044e7, 1.3, 2e-5);
+        let law = VolumeLaw::GasCharged {
+            gas_volume_m3: v0,
+            precharge_pa: p0,
+            polytropic_exponent: n,
+            minimum_volume_m3: vmin,
+            neck_volume_m3: 1e-5,
+        };
+        // the pressure at which the oil volume reaches its floor: V0 (1 − (p0/p)^(1/n)) = V_min
+        let p_kink = p0 / (1.0 - vmin / v0).powf(n);
+        for p in [
+            4.5e5,
+            p0,
+            p_kink * (1.0 - 1e-9),
+            p_kink * (1.0 + 1e-9),
+            1.2e7,
+            2.3e7,
+        ] {
+            for t in [200.0, 290.0] {
+                let m = law.gas_volume(p).0 / oil.specific_volume(p, t);
+                let u_total = m * oil.internal_energy(p, t);
+                for guess in [(4.5e5, 290.0), (2.3e7, 250.0), (p_kink, t)] {
+                    let (pp, tt) = gas_charged_state(&oil, &law, m, u_total, guess)
+                        .unwrap_or_else(|| panic!("no inversion at p {p}, T {t}, guess {guess:?}"));
+                    // below the kink the volume is fixed and p is fixed to the liquid's stiffness
+                    assert!(
+                        (pp - p).abs() < 1e-9 * p + 1e-3,
+                        "p {pp} for {p} (T {t}, guess {guess:?})"
+                    );
+                    assert!((tt - t).abs() < 1e-9, "T {tt} for {t} (p {p})");
+                }
+            }
+        }
+    }
 
     /// A table through points of a linear law is that law (the two have closed forms of their
     /// own), and E(T) and T(E) invert each other inside, below and above the table.
