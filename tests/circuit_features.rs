@@ -319,3 +319,84 @@ cda_m2 = 2e-6
     let q_orifice = 2e-6 * (2.0 * (p - 1e5) / rho).sqrt();
     assert!((q / q_orifice - 1.0).abs() < 0.02, "{q} vs {q_orifice}");
 }
+
+/// An adiabatic node of C = 1e4 J/K at 300 K heated by `power` (a signal section in TOML).
+fn heated_node(signals: &str, until_s: f64) -> String {
+    format!(
+        r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = {until_s}
+output_interval_s = 10.0
+rtol = 1e-8
+{signals}
+[[node]]
+name = "mass"
+type = "diffusion"
+capacitance_j_per_k = 1e4
+temperature_k = 300.0
+[[component]]
+name = "heat"
+type = "heater"
+to = "mass"
+power_w = "power"
+"#
+    )
+}
+
+#[test]
+fn an_abs_signal_restarts_the_integrator_at_each_kink_and_integrates_exactly() {
+    // P = |100 W sin(2π t/40)|: each half period delivers 100 W · 40 s/π, so after 100 s
+    // (five half periods) the node holds 5 · 4000/π J more: ΔT = 0.2/π K · 10 = 0.63662 K.
+    let d = tempdir("abs-kink");
+    let toml = heated_node(
+        r#"
+[[signal]]
+name = "s"
+type = "sine"
+amplitude = 100.0
+period_s = 40.0
+[[signal]]
+name = "power"
+type = "abs"
+input = "s"
+"#,
+        100.0,
+    );
+    std::fs::write(d.join("main.toml"), toml).unwrap();
+    let (_, r) = run_file(&d.join("main.toml"));
+    let exact = 300.0 + 5.0 * 100.0 * 40.0 / std::f64::consts::PI / 1e4;
+    let t = at(&r, "mass.temperature_k", 100.0);
+    // the step that holds a kink is accepted by the error test (the restart is from its
+    // end): each of the four may err by its local tolerance C (atol_T + rtol T) = 1e4 J/K ·
+    // (1e-5 + 3e-6) K = 0.13 J, i.e. 1.3e-5 K; measured 4.2e-5 K (6e-3 of one kink's heat)
+    assert!((t - exact).abs() < 4.0 * 1.3e-5, "{t} vs {exact}");
+    // zeros at 20, 40, 60 and 80 s: one restart each
+    assert!(r.stats.restarts >= 4, "{} restarts", r.stats.restarts);
+}
+
+#[test]
+fn a_sine_stopping_at_the_end_time_is_integrated_to_its_left_limit() {
+    // P = 100 W sin(2π t/30) for t < 100 s (stop_s = until_s, where sin = 0.866: a jump to
+    // 0): the last step sees the left limit, so ΔT = ∫ P/C = 100·30/(2π)(1 − cos(2π·100/30))/1e4.
+    let d = tempdir("sine-stop");
+    let toml = heated_node(
+        r#"
+[[signal]]
+name = "power"
+type = "sine"
+amplitude = 100.0
+period_s = 30.0
+start_s = 0.0
+stop_s = 100.0
+"#,
+        100.0,
+    );
+    std::fs::write(d.join("main.toml"), toml).unwrap();
+    let (_, r) = run_file(&d.join("main.toml"));
+    let w = 2.0 * std::f64::consts::PI / 30.0;
+    let exact = 300.0 + 100.0 / w * (1.0 - (w * 100.0).cos()) / 1e4;
+    let t = at(&r, "mass.temperature_k", 100.0);
+    assert!((t - exact).abs() < 3e-5, "{t} vs {exact}");
+}

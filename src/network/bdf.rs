@@ -503,6 +503,38 @@ impl Bdf {
         q: &[f64],
         t_bound: f64,
     ) -> Result<(), StepError> {
+        self.restart_with(system, t, y, q, t_bound, None)
+    }
+
+    /// Restart at a kink of the solution (a located zero of a signal whose slope jumps there,
+    /// such as `|x|`): the state and its Jacobian are continuous across it, so the order-1
+    /// restart keeps the last step size and the Jacobian. The generic first-step estimate's
+    /// explicit probe would see the stiff pressure modes and start 1e4 times too short
+    /// (measured at a TVC gimbal reversal: 1.7e-6 s against 1e-2 s accepted after it).
+    pub fn restart_at_kink(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        t: f64,
+        y: &[f64],
+        q: &[f64],
+        t_bound: f64,
+    ) -> Result<(), StepError> {
+        let had_jacobian = !self.need_jacobian;
+        let h = self.h_abs;
+        self.restart_with(system, t, y, q, t_bound, Some(h))?;
+        self.need_jacobian = !had_jacobian;
+        Ok(())
+    }
+
+    fn restart_with(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        t: f64,
+        y: &[f64],
+        q: &[f64],
+        t_bound: f64,
+        h_hint: Option<f64>,
+    ) -> Result<(), StepError> {
         let (n, nq) = (self.n, self.nq);
         self.t = t;
         system
@@ -518,7 +550,7 @@ impl Bdf {
         // estimate 0.01 d0/d1, then the second-derivative estimate from an explicit Euler probe,
         // so a restart into a fast transient does not start with a step many times too large.
         let span = (t_bound - t).abs();
-        let h = match self.settings.first_step_s {
+        let h = match h_hint.or(self.settings.first_step_s) {
             Some(h) => h,
             None => {
                 let d0: f64 = rms(y, &self.scale);
@@ -809,6 +841,11 @@ impl Bdf {
         let [y_pred, psi, y, dsum, rhs, scale, d_full] = work else {
             unreachable!("seven work vectors")
         };
+        // error-test failures of this step: the second and later drop the order by one, the
+        // fourth to 1 (as CVODE does): a kink in the solution (a flow reversing through a
+        // set-flow device carries a jump in the slope of the upwind density and enthalpy) keeps
+        // a high-order difference large for k + 1 steps, which shrinking h alone cannot cure
+        let mut error_failures = 0usize;
         loop {
             if self.h_abs < min_step {
                 return Err(StepError::StepTooSmall {
@@ -819,7 +856,9 @@ impl Bdf {
             let order = self.order;
             let mut h = self.h_abs;
             let mut t_new = self.t + h;
-            if t_new >= t_stop - 1e-12 * t_stop.abs().max(1.0) {
+            // stretch a step by at most 5 % to land on t_stop rather than leave a sliver; a
+            // rejected step (shrunk by at least 10 %) then falls short of t_stop and is taken
+            if t_new + 0.05 * h >= t_stop {
                 t_new = t_stop;
                 let factor = (t_new - self.t) / self.h_abs;
                 change_d(&mut self.d, order, factor);
@@ -972,9 +1011,15 @@ impl Bdf {
             }
             if error_norm > 1.0 {
                 self.stats.rejected_steps += 1;
+                error_failures += 1;
                 let factor = MIN_FACTOR.max(safety * error_norm.powf(-1.0 / (order as f64 + 1.0)));
+                if error_failures >= 4 {
+                    self.order = 1;
+                } else if error_failures >= 2 && order > 1 {
+                    self.order = order - 1;
+                }
                 self.h_abs *= factor;
-                change_d(&mut self.d, order, factor);
+                change_d(&mut self.d, self.order, factor);
                 self.n_equal_steps = 0;
                 self.factor = None;
                 continue;

@@ -4,7 +4,7 @@
 //! the energy and mass ledger (PHYSICS.md 1.6).
 
 use super::bdf::{Bdf, BdfSettings, BdfStats, OdeSystem, StepError};
-use super::signal::{SignalContext, BREAKPOINT_TOLERANCE_S};
+use super::signal::{SignalContext, SignalKind, BREAKPOINT_TOLERANCE_S};
 use super::system::{account, Snapshot, System};
 use std::time::Instant;
 
@@ -364,10 +364,9 @@ fn step_error(e: StepError, what: &str) -> SimError {
     }
 }
 
-fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<bool, SimError> {
+fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<(), SimError> {
     let snap = snapshot(sys, t, y)?;
     let mut values = snap.signals.clone();
-    let mut changed = false;
     for k in 0..sys.signals.len() {
         let before = sys.signals[k].clone();
         {
@@ -379,7 +378,6 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<bool, SimErr
             sys.signals[k].at_breakpoint(t, &ctx);
         }
         if sys.signals[k] != before {
-            changed = true;
             let first = sys.signal_first_state[k];
             let ns = sys.signals[k].states().len();
             let ctx = SignalContext {
@@ -390,14 +388,14 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<bool, SimErr
             values[k] = sys.signals[k].value(t, &y[first..first + ns], &ctx);
         }
     }
-    Ok(changed)
+    Ok(())
 }
 
 fn event_values(sys: &System, t: f64, y: &[f64]) -> Result<Vec<Option<f64>>, SimError> {
     if !sys
         .signals
         .iter()
-        .any(|s| matches!(s.kind, super::signal::SignalKind::Threshold { .. }))
+        .any(|s| matches!(s.kind, SignalKind::Threshold { .. } | SignalKind::Abs { .. }))
     {
         return Ok(vec![None; sys.signals.len()]);
     }
@@ -482,7 +480,10 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
         while bdf.t() < t_end - BREAKPOINT_TOLERANCE_S {
             let t_bp = next_breakpoint(sys, bdf.t()).min(t_end);
             let t_old = bdf.t();
-            let t_new = match bdf.step(sys, t_bp) {
+            sys.segment_end_s = t_bp;
+            let stepped = bdf.step(sys, t_bp);
+            sys.segment_end_s = f64::INFINITY;
+            let t_new = match stepped {
                 Ok(t) => t,
                 Err(e) => {
                     stats_add(&mut stats, &bdf.stats);
@@ -496,9 +497,19 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
             }
             let new_events = event_values(sys, t_new, &yn)?;
             let mut first_event: Option<(f64, usize)> = None;
+            // a kink (|x| where x changes sign) changes no discrete state: the accepted step
+            // already holds it, and the integrator restarts from the step's end, where the
+            // state is a converged one (an interpolated state inside the step sits off the
+            // stiff pressure modes' slow manifold, and its derivative would spoil the
+            // restart's predictor)
+            let mut kink = false;
             for (k, (a, b)) in events.iter().zip(&new_events).enumerate() {
                 if let (Some(a), Some(b)) = (a, b) {
                     if (*a > 0.0) != (*b > 0.0) {
+                        if matches!(sys.signals[k].kind, SignalKind::Abs { .. }) {
+                            kink = true;
+                            continue;
+                        }
                         let te = locate(sys, &bdf, k, t_old, t_new, &mut buf)?;
                         if first_event.is_none_or(|(t, _)| te < t) {
                             first_event = Some((te, k));
@@ -537,12 +548,18 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                 continue;
             }
             events = new_events;
+            // every breakpoint is a discontinuity of some signal (a stateless one too: a sine
+            // starting, a step table): the history before it is not the solution after it
             if at_breakpoint {
-                if apply_breakpoints(sys, t_new, &yn)? {
-                    let qn = bdf.q().to_vec();
-                    bdf.restart(sys, t_new, &yn, &qn, t_end).map_err(map)?;
-                    events = event_values(sys, t_new, &yn)?;
-                }
+                apply_breakpoints(sys, t_new, &yn)?;
+                let qn = bdf.q().to_vec();
+                bdf.restart(sys, t_new, &yn, &qn, t_end).map_err(map)?;
+                events = event_values(sys, t_new, &yn)?;
+            } else if kink && t_new < t_end - BREAKPOINT_TOLERANCE_S {
+                let qn = bdf.q().to_vec();
+                bdf.restart_at_kink(sys, t_new, &yn, &qn, t_end).map_err(map)?;
+            }
+            if at_breakpoint {
                 while (t0 + k_out as f64 * dt_out - t_new).abs()
                     <= BREAKPOINT_TOLERANCE_S * t_new.abs().max(1.0)
                 {

@@ -557,6 +557,9 @@ impl Signal {
                 let x = measure(*measured, ctx);
                 Some(if *on { x - off_below } else { x - on_above })
             }
+            // |x| has a kink where x changes sign (a piston's supply draw |v| A when v
+            // reverses): the integrator restarts there instead of stepping across it
+            SignalKind::Abs { input } => Some(ctx.signals[*input]),
             _ => None,
         }
     }

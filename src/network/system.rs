@@ -625,6 +625,10 @@ pub struct System {
     guesses: std::cell::RefCell<Vec<(f64, f64)>>,
     /// Time frozen for a steady solve.
     pub frozen_time: Option<f64>,
+    /// End of the current integration segment (the next breakpoint, s). A step that ends
+    /// there sees the signals' left limits: the switch belongs to the next segment, which
+    /// restarts after it (signals are right-continuous, PHYSICS.md 1.6).
+    pub segment_end_s: f64,
     scratch: std::cell::RefCell<Scratch>,
     /// Unknown names.
     pub state_names: Vec<String>,
@@ -660,6 +664,16 @@ pub struct Snapshot {
     pub outputs: Vec<f64>,
     /// Accumulators.
     pub acc: Accumulators,
+}
+
+/// `t`, or just left of the segment end when `t` reaches it (a few ulps: far below any time
+/// scale of a signal, so a sine or a step table gives its left limit there).
+fn left_of_segment_end(t: f64, end_s: f64) -> f64 {
+    if t >= end_s {
+        end_s - 8.0 * f64::EPSILON * end_s.abs().max(1.0)
+    } else {
+        t
+    }
 }
 
 impl System {
@@ -786,6 +800,7 @@ impl System {
             thermal_external,
             guesses: std::cell::RefCell::new(Vec::new()),
             frozen_time: None,
+            segment_end_s: f64::INFINITY,
             scratch: std::cell::RefCell::new(Scratch::default()),
             state_names: names,
             n_own: Vec::new(),
@@ -1032,7 +1047,9 @@ impl System {
         quad: Option<&mut [f64]>,
         snapshot: Option<&mut Snapshot>,
     ) -> Result<(), EvalError> {
-        let t = self.frozen_time.unwrap_or(t);
+        let t = self
+            .frozen_time
+            .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
         let props = &*self.props;
         let mut scratch = self.scratch.borrow_mut();
         let Scratch {
