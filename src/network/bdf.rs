@@ -321,6 +321,9 @@ pub struct Bdf {
     jac: Jacobian,
     jac_current: bool,
     need_jacobian: bool,
+    /// A ceiling on step growth where Newton last failed (s): the error test alone grows h
+    /// ninefold into a step Newton cannot converge, and each failure costs a Jacobian.
+    newton_ceiling_s: f64,
     factor: Option<Factor>,
     factor_c: f64,
     gamma: [f64; MAX_ORDER + 2],
@@ -439,6 +442,7 @@ impl Bdf {
             jac,
             jac_current: false,
             need_jacobian: true,
+            newton_ceiling_s: f64::INFINITY,
             factor: None,
             factor_c: f64::NAN,
             gamma,
@@ -519,10 +523,11 @@ impl Bdf {
         q: &[f64],
         t_bound: f64,
     ) -> Result<(), StepError> {
-        let had_jacobian = !self.need_jacobian;
+        let (had_jacobian, ceiling) = (!self.need_jacobian, self.newton_ceiling_s);
         let h = self.h_abs;
         self.restart_with(system, t, y, q, t_bound, Some(h))?;
         self.need_jacobian = !had_jacobian;
+        self.newton_ceiling_s = ceiling;
         Ok(())
     }
 
@@ -602,6 +607,7 @@ impl Bdf {
         self.factor = None;
         self.jac_current = false;
         self.need_jacobian = true;
+        self.newton_ceiling_s = f64::INFINITY;
         self.last = None;
         self.stats.restarts += 1;
         Ok(())
@@ -987,6 +993,7 @@ impl Bdf {
                 // the Jacobian belongs to this predictor; the next one (a shorter step) may
                 // need its own
                 self.jac_current = false;
+                self.newton_ceiling_s = 0.75 * h;
                 let factor = 0.5;
                 self.h_abs *= factor;
                 change_d(&mut self.d, self.order, factor);
@@ -1050,6 +1057,8 @@ impl Bdf {
                 }
             }
             self.last = Some((t_old, h, order));
+            // the ceiling relaxes by 10 % a step, so h probes again after a few steps
+            self.newton_ceiling_s *= 1.1;
             if self.n_equal_steps < order + 1 {
                 return Ok(self.t);
             }
@@ -1079,7 +1088,9 @@ impl Bdf {
                 }
             }
             self.order = (self.order as isize + best as isize - 1) as usize;
-            let factor = MAX_FACTOR.min(safety * best_f);
+            let factor = MAX_FACTOR
+                .min(safety * best_f)
+                .min((self.newton_ceiling_s / self.h_abs).max(1.0));
             self.h_abs *= factor;
             change_d(&mut self.d, self.order, factor);
             self.n_equal_steps = 0;
