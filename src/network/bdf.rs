@@ -510,8 +510,9 @@ impl Bdf {
         self.restart_with(system, t, y, q, t_bound, None)
     }
 
-    /// Restart at a kink of the solution (a located zero of a signal whose slope jumps there,
-    /// such as `|x|`): the state and its Jacobian are continuous across it, so the order-1
+    /// Restart after a kink of the solution (a sign change of the input of `|x|`, found at the
+    /// end of the accepted step that holds it): the state and its Jacobian are continuous
+    /// across it, so the order-1
     /// restart keeps the last step size and the Jacobian. The generic first-step estimate's
     /// explicit probe would see the stiff pressure modes and start 1e4 times too short
     /// (measured at a TVC gimbal reversal: 1.7e-6 s against 1e-2 s accepted after it).
@@ -848,9 +849,9 @@ impl Bdf {
             unreachable!("seven work vectors")
         };
         // error-test failures of this step: the second and later drop the order by one, the
-        // fourth to 1 (as CVODE does): a kink in the solution (a flow reversing through a
-        // set-flow device carries a jump in the slope of the upwind density and enthalpy) keeps
-        // a high-order difference large for k + 1 steps, which shrinking h alone cannot cure
+        // fourth to 1 (as CVODE does): a kink in the solution (an actuator's supply draw |v| A
+        // when v reverses) keeps a high-order difference large for k + 1 steps, which
+        // shrinking h alone cannot cure
         let mut error_failures = 0usize;
         loop {
             if self.h_abs < min_step {

@@ -555,11 +555,6 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                 let qn = bdf.q().to_vec();
                 bdf.restart(sys, t_new, &yn, &qn, t_end).map_err(map)?;
                 events = event_values(sys, t_new, &yn)?;
-            } else if kink && t_new < t_end - BREAKPOINT_TOLERANCE_S {
-                let qn = bdf.q().to_vec();
-                bdf.restart_at_kink(sys, t_new, &yn, &qn, t_end).map_err(map)?;
-            }
-            if at_breakpoint {
                 while (t0 + k_out as f64 * dt_out - t_new).abs()
                     <= BREAKPOINT_TOLERANCE_S * t_new.abs().max(1.0)
                 {
@@ -567,6 +562,9 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                     rec.record(sys, t_new, &yn, &qn)?;
                     k_out += 1;
                 }
+            } else if kink && t_new < t_end - BREAKPOINT_TOLERANCE_S {
+                let qn = bdf.q().to_vec();
+                bdf.restart_at_kink(sys, t_new, &yn, &qn, t_end).map_err(map)?;
             }
         }
         stats_add(&mut stats, &bdf.stats);
