@@ -98,6 +98,24 @@ pub trait OdeSystem {
     }
     /// `f(t, y)`.
     fn rhs(&mut self, t: f64, y: &[f64], f: &mut [f64]) -> Result<(), EvalError>;
+    /// Element-wise finite differences (optional): keep what `f(t, y)` is made of, so that
+    /// [`OdeSystem::column_difference`] can answer one column at a time by re-evaluating
+    /// only what reads it. Returns false (the default) where the system cannot; the
+    /// integrator then perturbs coloured groups of columns through whole evaluations of `f`.
+    fn prepare_columns(&mut self, _t: f64, _y: &[f64]) -> Result<bool, EvalError> {
+        Ok(false)
+    }
+    /// After [`OdeSystem::prepare_columns`] returned true: the change of `f` (pairs of row
+    /// and change) when the unknowns of one column move by `delta` (pairs of unknown and
+    /// change; several only for a coordinate block).
+    fn column_difference(
+        &mut self,
+        _delta: &[(usize, f64)],
+        df: &mut Vec<(usize, f64)>,
+    ) -> Result<(), EvalError> {
+        df.clear();
+        Ok(())
+    }
     /// `g(t, y)`.
     fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError>;
 }
@@ -297,8 +315,14 @@ impl Jacobian {
     }
 
     /// Entry `(r, j)` of `M E`: the mass matrix in the basis the columns were taken along.
+    /// The direction column `j` is taken along, where it is a coordinate block's: the block's
+    /// first unknown, its basis `E` and which of its columns `j` is.
+    fn direction(&self, j: usize) -> Option<(usize, [[f64; 2]; 2], usize)> {
+        self.block_of[j].and_then(|(b, c)| Some((self.blocks[b], self.basis[b]?, c)))
+    }
+
     fn mass_in_basis(&self, mass: &[f64], r: usize, j: usize) -> f64 {
-        match self.block_of[j].and_then(|(b, c)| Some((self.blocks[b], self.basis[b]?, c))) {
+        match self.direction(j) {
             Some((first, e, c)) if r == first || r == first + 1 => mass[r] * e[r - first][c],
             Some(_) => 0.0,
             None if r == j => mass[j],
@@ -614,19 +638,37 @@ impl Bdf {
         Ok(())
     }
 
-    fn evaluate_jacobian(&mut self, system: &mut dyn OdeSystem, t: f64, y: &[f64]) -> Result<(), StepError> {
+    /// Verification: the largest difference between the element-wise and the coloured
+    /// finite-difference Jacobian at `(t, y)`, each column weighted by its step, relative to
+    /// the largest weighted entry of its row; `None` where the system offers no element-wise
+    /// columns. Leaves the integrator's Jacobian as the element-wise one.
+    pub fn jacobian_agreement(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        t: f64,
+        y: &[f64],
+    ) -> Result<Option<f64>, StepError> {
+        let eval_error = |error| StepError::Eval { time_s: t, error };
+        let steps = self.finite_difference_steps(system, y);
+        if !system.prepare_columns(t, y).map_err(eval_error)? {
+            return Ok(None);
+        }
+        self.element_wise_columns(system, y, &steps).map_err(eval_error)?;
+        let element_wise = self.jac.values.clone();
+        self.coloured_columns(system, t, y, &steps).map_err(eval_error)?;
+        let (worst, _, _) = self.weighted_difference(&element_wise, &steps);
+        self.jac.values = element_wise;
+        self.jac_current = true;
+        self.factor = None;
+        Ok(Some(worst))
+    }
+
+    /// The finite-difference step of each column (along the coordinate blocks' bases, which
+    /// it sets).
+    fn finite_difference_steps(&mut self, system: &mut dyn OdeSystem, y: &[f64]) -> Vec<f64> {
         let n = self.n;
-        let mut f0 = vec![0.0; n];
-        system
-            .rhs(t, y, &mut f0)
-            .map_err(|error| StepError::Eval { time_s: t, error })?;
-        self.stats.rhs_evaluations += 1;
         let mut scale = vec![0.0; n];
         system.error_scale(y, self.settings.rtol, &mut scale);
-        let mut yp = y.to_vec();
-        let mut f1 = vec![0.0; n];
-        let mut dy = vec![0.0; n];
-        let mut row_col = vec![usize::MAX; n];
         let mut steps: Vec<f64> = (0..n)
             .map(|j| (f64::EPSILON.sqrt() * y[j].abs().max(scale[j])).min(FD_MAX_SCALE_SHARE * scale[j]))
             .collect();
@@ -644,12 +686,110 @@ impl Bdf {
             }
         }
         self.jac.blocks = blocks;
+        steps
+    }
+
+    fn evaluate_jacobian(&mut self, system: &mut dyn OdeSystem, t: f64, y: &[f64]) -> Result<(), StepError> {
+        let n = self.n;
+        let steps = self.finite_difference_steps(system, y);
+        let eval_error = |error| StepError::Eval { time_s: t, error };
+        if !colouring_forced() && system.prepare_columns(t, y).map_err(eval_error)? {
+            self.stats.rhs_evaluations += 1;
+            self.element_wise_columns(system, y, &steps).map_err(eval_error)?;
+            if debug_mode() == Some("jacobian") {
+                let element_wise = self.jac.values.clone();
+                self.coloured_columns(system, t, y, &steps).map_err(eval_error)?;
+                let (r, j) = self.report_jacobian_difference(t, &element_wise, &steps);
+                // the truth for that entry: column j alone through whole evaluations
+                let mut yp = y.to_vec();
+                let dz = match self.jac.direction(j) {
+                    Some((first, e, c)) => {
+                        let dz = steps[j].max(1e-300);
+                        for q in 0..2 {
+                            yp[first + q] += dz * e[q][c];
+                        }
+                        dz
+                    }
+                    None => {
+                        yp[j] += steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
+                        yp[j] - y[j]
+                    }
+                };
+                let (mut f0, mut f1) = (vec![0.0; n], vec![0.0; n]);
+                if system.rhs(t, y, &mut f0).is_ok() && system.rhs(t, &yp, &mut f1).is_ok() {
+                    eprintln!("jacobian   single column: {:.6e}", (f1[r] - f0[r]) / dz);
+                }
+                self.jac.values = element_wise;
+            }
+        } else {
+            self.coloured_columns(system, t, y, &steps).map_err(eval_error)?;
+        }
+        self.stats.jacobian_evaluations += 1;
+        self.jac_current = true;
+        self.factor = None;
+        Ok(())
+    }
+
+    /// Columns one at a time from [`OdeSystem::column_difference`].
+    fn element_wise_columns(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        y: &[f64],
+        steps: &[f64],
+    ) -> Result<(), EvalError> {
+        let mut df = Vec::new();
+        let mut delta = Vec::with_capacity(2);
+        for j in 0..self.n {
+            delta.clear();
+            let dz = match self.jac.direction(j) {
+                Some((first, e, c)) => {
+                    // a direction moving both unknowns of the block; dz = the step itself
+                    let dz = steps[j].max(1e-300);
+                    delta.extend((0..2).map(|r| (first + r, dz * e[r][c])));
+                    dz
+                }
+                None => {
+                    let step = steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
+                    let d = (y[j] + step) - y[j];
+                    delta.push((j, d));
+                    d
+                }
+            };
+            system.column_difference(&delta, &mut df)?;
+            let (a, b) = (self.jac.col_ptr[j], self.jac.col_ptr[j + 1]);
+            self.jac.values[a..b].iter_mut().for_each(|v| *v = 0.0);
+            for &(r, d) in &df {
+                // a change outside the pattern is a dependency the pattern does not claim (a
+                // phase-2 reader's through-flow): left out, as the colouring leaves it out
+                if let Ok(k) = self.jac.rows[a..b].binary_search(&r) {
+                    self.jac.values[a + k] += d / dz;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Columns by groups of columns that share no row, each group through one evaluation of
+    /// `f` with all of its columns perturbed.
+    fn coloured_columns(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        t: f64,
+        y: &[f64],
+        steps: &[f64],
+    ) -> Result<(), EvalError> {
+        let n = self.n;
+        let mut f0 = vec![0.0; n];
+        system.rhs(t, y, &mut f0)?;
+        self.stats.rhs_evaluations += 1;
+        let mut yp = y.to_vec();
+        let mut f1 = vec![0.0; n];
+        let mut dy = vec![0.0; n];
+        let mut row_col = vec![usize::MAX; n];
         let colors = std::mem::take(&mut self.jac.colors);
         for group in &colors {
             for &j in group {
-                match self.jac.block_of[j]
-                    .and_then(|(b, c)| Some((self.jac.blocks[b], self.jac.basis[b]?, c)))
-                {
+                match self.jac.direction(j) {
                     Some((first, e, c)) => {
                         // a direction moving both unknowns of the block; dz = the step itself
                         let dz = steps[j].max(1e-300);
@@ -672,7 +812,7 @@ impl Bdf {
             self.stats.rhs_evaluations += 1;
             if let Err(error) = res {
                 self.jac.colors = colors;
-                return Err(StepError::Eval { time_s: t, error });
+                return Err(error);
             }
             for &j in group {
                 for k in self.jac.col_ptr[j]..self.jac.col_ptr[j + 1] {
@@ -692,10 +832,46 @@ impl Bdf {
             }
         }
         self.jac.colors = colors;
-        self.stats.jacobian_evaluations += 1;
-        self.jac_current = true;
-        self.factor = None;
         Ok(())
+    }
+
+    /// Debug output (`LUMPKIT_DEBUG_BDF=jacobian`): the largest difference between the
+    /// element-wise and the coloured Jacobian (see [`Bdf::weighted_difference`]).
+    fn report_jacobian_difference(&self, t: f64, element_wise: &[f64], steps: &[f64]) -> (usize, usize) {
+        let (worst, r, j) = self.weighted_difference(element_wise, steps);
+        let k = self.jac.col_ptr[j]
+            + self.jac.rows[self.jac.col_ptr[j]..self.jac.col_ptr[j + 1]].partition_point(|&x| x < r);
+        eprintln!(
+            "jacobian t={t:.9e}: worst relative difference {worst:.3e} at row {r} col {j} (element-wise {:.6e}, coloured {:.6e})",
+            element_wise[k], self.jac.values[k]
+        );
+        (r, j)
+    }
+
+    /// The largest difference between `other` and the Jacobian's values, each column weighted
+    /// by its finite-difference step (a change of f per scaled step: entries of unknowns
+    /// measured in different units compare), relative to the largest weighted entry of its
+    /// row; with its row and column.
+    fn weighted_difference(&self, other: &[f64], steps: &[f64]) -> (f64, usize, usize) {
+        let n = self.n;
+        let mut row_max = vec![0.0f64; n];
+        for j in 0..n {
+            for k in self.jac.col_ptr[j]..self.jac.col_ptr[j + 1] {
+                let r = self.jac.rows[k];
+                row_max[r] = row_max[r].max(steps[j] * other[k].abs().max(self.jac.values[k].abs()));
+            }
+        }
+        let mut worst = (0.0, 0, 0);
+        for j in 0..n {
+            for k in self.jac.col_ptr[j]..self.jac.col_ptr[j + 1] {
+                let r = self.jac.rows[k];
+                let d = steps[j] * (other[k] - self.jac.values[k]).abs() / row_max[r].max(1e-300);
+                if d > worst.0 {
+                    worst = (d, r, j);
+                }
+            }
+        }
+        worst
     }
 
     /// Debug output: how far `f(y + dy)` is from its linearisation `f(y) + J dy`, row by row,
@@ -1127,16 +1303,28 @@ impl Bdf {
     }
 }
 
-/// `LUMPKIT_DEBUG_BDF=steps` prints every step with its worst unknown (for tuning a circuit).
-fn debug_steps() -> bool {
-    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ON.get_or_init(|| std::env::var("LUMPKIT_DEBUG_BDF").is_ok_and(|v| v == "steps"))
+/// The value of `LUMPKIT_DEBUG_BDF`, read once: `steps` prints every step with its worst
+/// unknown (for tuning a circuit); `dense` evaluates the full Jacobian column by column (checks
+/// a pattern); `jacobian` compares every element-wise Jacobian with the coloured one.
+fn debug_mode() -> Option<&'static str> {
+    static MODE: std::sync::OnceLock<Option<String>> = std::sync::OnceLock::new();
+    MODE.get_or_init(|| std::env::var("LUMPKIT_DEBUG_BDF").ok())
+        .as_deref()
 }
 
-/// `LUMPKIT_DEBUG_BDF=dense` evaluates the full Jacobian column by column (checks a pattern).
+fn debug_steps() -> bool {
+    debug_mode() == Some("steps")
+}
+
 fn dense_debug() -> bool {
+    debug_mode() == Some("dense")
+}
+
+/// `LUMPKIT_JACOBIAN=colour`: take every Jacobian by coloured whole evaluations of `f`, even
+/// where the system offers element-wise columns (for comparing the two).
+fn colouring_forced() -> bool {
     static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ON.get_or_init(|| std::env::var("LUMPKIT_DEBUG_BDF").is_ok_and(|v| v == "dense"))
+    *ON.get_or_init(|| std::env::var("LUMPKIT_JACOBIAN").is_ok_and(|v| v == "colour"))
 }
 
 /// The unknown with the largest `|v_i / scale_i|`, and that ratio (debug output).

@@ -640,6 +640,8 @@ pub struct System {
     n_signal_states: Vec<usize>,
     time_only_signal: Vec<bool>,
     phase_order: Vec<usize>,
+    columns: ColumnPlan,
+    column_scratch: ColumnScratch,
 }
 
 #[derive(Default)]
@@ -649,6 +651,74 @@ struct Scratch {
     signals: Vec<f64>,
     acc: Accumulators,
     volumes: Vec<(usize, f64, f64)>,
+}
+
+/// Who owns an unknown (for the element-wise Jacobian).
+#[derive(Debug, Clone, Copy)]
+enum Owner {
+    Fluid(usize),
+    Thermal(usize),
+    /// A component's own state or a signal's state (no node properties to update).
+    Element,
+}
+
+/// What the element-wise Jacobian needs to know about the network's structure (built with the
+/// pattern; see [`System::prepare_columns`]).
+#[derive(Debug, Default)]
+struct ColumnPlan {
+    /// Per unknown: the node, component or signal it belongs to.
+    owner: Vec<Owner>,
+    /// Per unknown: the components that read it (their ports' states, own states and the
+    /// unknowns their signals depend on).
+    components: Vec<Vec<usize>>,
+    /// Per unknown: the signals whose value or rates depend on it, in evaluation order.
+    signals: Vec<Vec<usize>>,
+    /// Per component: its fluid and thermal ports, each once.
+    fluid_ports: Vec<Vec<usize>>,
+    thermal_ports: Vec<Vec<usize>>,
+    /// Per component: where its contributions start in [`ColumnScratch::base`]: three per
+    /// fluid port (mass, energy, through-flow), one per thermal port (heat), one per own state
+    /// (its rate).
+    offset: Vec<usize>,
+    /// False where a node's properties depend on unknowns other than its own (a volume, a
+    /// pressure or a boundary temperature driven by a state-dependent signal): the
+    /// integrator then colours whole evaluations instead.
+    usable: bool,
+}
+
+/// The base point of the element-wise Jacobian and its working copies.
+#[derive(Default)]
+struct ColumnScratch {
+    t: f64,
+    /// The unknowns (perturbed in place, then restored from `base_y`).
+    y: Vec<f64>,
+    base_y: Vec<f64>,
+    f0: Vec<f64>,
+    fluid: Vec<FluidState>,
+    thermal: Vec<f64>,
+    signals: Vec<f64>,
+    base_fluid: Vec<FluidState>,
+    base_thermal: Vec<f64>,
+    base_signals: Vec<f64>,
+    volumes: Vec<(usize, f64, f64)>,
+    /// Net inflows at the base point, per node.
+    mass: Vec<f64>,
+    energy: Vec<f64>,
+    heat: Vec<f64>,
+    throughflow: Vec<f64>,
+    /// Every component's contributions at the base point (layout: [`ColumnPlan::offset`]).
+    base: Vec<f64>,
+    /// One component's contributions at the perturbed point.
+    one: Vec<f64>,
+    local: Accumulators,
+    own_rate: Vec<f64>,
+    rates: Vec<f64>,
+    /// Changes of the net inflows (mass, energy) and of the through-flow of the nodes a
+    /// column touches.
+    d_fluid: Vec<[f64; 3]>,
+    d_heat: Vec<f64>,
+    touched_fluid: Vec<usize>,
+    touched_thermal: Vec<usize>,
 }
 
 /// Everything one evaluation computed (for outputs and checks).
@@ -809,6 +879,8 @@ impl System {
             n_signal_states: Vec::new(),
             time_only_signal: Vec::new(),
             phase_order: Vec::new(),
+            columns: ColumnPlan::default(),
+            column_scratch: ColumnScratch::default(),
         };
         sys.refresh_caches();
         sys.guesses = std::cell::RefCell::new(sys.fluid_nodes.iter().map(|f| f.initial).collect());
@@ -906,11 +978,15 @@ impl System {
 
     fn build_pattern(&mut self) {
         let mut cols: Vec<Vec<usize>> = vec![Vec::new(); self.n];
+        let mut readers: Vec<Vec<usize>> = vec![Vec::new(); self.n];
         let add_block = |rows: &[usize], reads: &[usize], cols: &mut Vec<Vec<usize>>| {
             for &c in reads {
                 cols[c].extend_from_slice(rows);
             }
         };
+        // what each component writes and reads directly
+        let mut all_writes = Vec::new();
+        let mut all_reads = Vec::new();
         for (k, c) in self.components.iter().enumerate() {
             let mut writes: Vec<usize> = Vec::new();
             for p in c.ports() {
@@ -923,7 +999,48 @@ impl System {
                 self.signal_dependencies(s, &mut reads);
             }
             // a driven volume couples to the tank states it drives (already in ports)
+            all_writes.push(writes);
+            all_reads.push(reads);
+        }
+        // a phase-2 component reads the through-flow of its lumps, so it reads what every
+        // phase-1 component at those lumps reads
+        let fluid_ports = |k: usize| -> Vec<usize> {
+            let ports = self.components[k].ports();
+            ports
+                .into_iter()
+                .filter_map(|p| match p {
+                    Port::Fluid(i) => Some(i),
+                    Port::Thermal(_) => None,
+                })
+                .collect()
+        };
+        let nc = self.components.len();
+        let mut at_lump: Vec<Vec<usize>> = vec![Vec::new(); self.fluid_nodes.len()];
+        for k in (0..nc).filter(|&k| self.components[k].phase() == 1) {
+            for i in fluid_ports(k) {
+                at_lump[i].push(k);
+            }
+        }
+        for k in (0..nc).filter(|&k| self.components[k].phase() != 1) {
+            let mut extra = Vec::new();
+            for i in fluid_ports(k) {
+                for &k1 in &at_lump[i] {
+                    extra.extend_from_slice(&all_reads[k1]);
+                }
+            }
+            all_reads[k].extend(extra);
+        }
+        for (k, (writes, mut reads)) in all_writes.into_iter().zip(all_reads).enumerate() {
             add_block(&writes, &reads, &mut cols);
+            reads.sort_unstable();
+            reads.dedup();
+            for &j in &reads {
+                readers[j].push(k);
+            }
+        }
+        // a column evaluates its readers in phase order (through-flows before their readers)
+        for r in readers.iter_mut() {
+            r.sort_by_key(|&k| (self.components[k].phase(), k));
         }
         for s in 0..self.signals.len() {
             let first = self.signal_first_state[s];
@@ -944,6 +1061,89 @@ impl System {
             c.dedup();
         }
         self.pattern = cols;
+        self.build_column_plan(readers);
+    }
+
+    /// The structure of the element-wise Jacobian: who owns and who reads each unknown.
+    fn build_column_plan(&mut self, readers: Vec<Vec<usize>>) {
+        let mut owner = vec![Owner::Fluid(0); self.n];
+        for i in 0..self.fluid_nodes.len() {
+            for j in self.node_states(Port::Fluid(i)) {
+                owner[j] = Owner::Fluid(i);
+            }
+        }
+        for j in 0..self.thermal_nodes.len() {
+            for q in self.node_states(Port::Thermal(j)) {
+                owner[q] = Owner::Thermal(j);
+            }
+        }
+        for k in 0..self.components.len() {
+            let first = self.component_first_state[k];
+            for q in first..first + self.n_own[k] {
+                owner[q] = Owner::Element;
+            }
+        }
+        let mut signals = vec![Vec::new(); self.n];
+        for s in 0..self.signals.len() {
+            let first = self.signal_first_state[s];
+            for q in first..first + self.n_signal_states[s] {
+                owner[q] = Owner::Element;
+            }
+            let mut deps = Vec::new();
+            self.signal_dependencies(s, &mut deps);
+            deps.sort_unstable();
+            deps.dedup();
+            for j in deps {
+                signals[j].push(s);
+            }
+        }
+        let (mut fluid_ports, mut thermal_ports, mut offset) = (Vec::new(), Vec::new(), Vec::new());
+        let mut next = 0;
+        for (k, c) in self.components.iter().enumerate() {
+            let (mut fp, mut tp) = (Vec::new(), Vec::new());
+            for p in c.ports() {
+                match p {
+                    Port::Fluid(i) if !fp.contains(&i) => fp.push(i),
+                    Port::Thermal(j) if !tp.contains(&j) => tp.push(j),
+                    _ => {}
+                }
+            }
+            offset.push(next);
+            next += 3 * fp.len() + tp.len() + self.n_own[k];
+            fluid_ports.push(fp);
+            thermal_ports.push(tp);
+        }
+        offset.push(next);
+        // node properties that read signals must read time-only ones
+        let time_only = |s: usize| self.time_only_signal[s] && self.n_signal_states[s] == 0;
+        let mut usable = self.fluid_nodes.iter().all(|node| match &node.kind {
+            FluidKind::Imposed { pressure, .. } => time_only(*pressure),
+            FluidKind::Plenum {
+                pressure,
+                temperature,
+            } => time_only(*pressure) && time_only(*temperature),
+            _ => true,
+        }) && self.thermal_nodes.iter().all(|node| match &node.kind {
+            ThermalKind::Boundary { temperature } => time_only(*temperature),
+            _ => true,
+        });
+        let zeros = vec![0.0; self.signals.len()];
+        for c in &self.components {
+            let mut v = Vec::new();
+            c.drive_volumes(0.0, &zeros, &self.signals, &mut v);
+            if !v.is_empty() && !c.signals().iter().all(|&s| time_only(s)) {
+                usable = false;
+            }
+        }
+        self.columns = ColumnPlan {
+            owner,
+            components: readers,
+            signals,
+            fluid_ports,
+            thermal_ports,
+            offset,
+            usable,
+        };
     }
 
     /// Number of unknowns.
@@ -1097,158 +1297,10 @@ impl System {
         }
         // 3. node properties
         let mut guesses = self.guesses.borrow_mut();
-        for (i, node) in self.fluid_nodes.iter().enumerate() {
-            let s = node.first_state;
-            let st = &mut fluid[i];
-            match &node.kind {
-                FluidKind::Tank(law) => {
-                    let (m, u_total) = (y[s], y[s + 1]);
-                    if !(m > 0.0) {
-                        return Err(EvalError {
-                            message: format!("fluid lump '{}': mass {m} kg is not positive", node.name),
-                        });
-                    }
-                    let (p, tt, vol, dvdt) = match law {
-                        VolumeLaw::Fixed(v) => {
-                            let (p, tt) = props
-                                .state_from_volume_energy(v / m, u_total / m, guesses[i])
-                                .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
-                            (p, tt, *v, 0.0)
-                        }
-                        VolumeLaw::Driven => {
-                            let Some(&(_, v, dv)) = volumes.iter().find(|x| x.0 == i) else {
-                                return Err(EvalError {
-                                    message: format!(
-                                        "fluid lump '{}': no component drives its volume",
-                                        node.name
-                                    ),
-                                });
-                            };
-                            if !(v > 0.0) {
-                                return Err(EvalError {
-                                    message: format!(
-                                        "fluid lump '{}': volume {v} m3 is not positive",
-                                        node.name
-                                    ),
-                                });
-                            }
-                            let (p, tt) = props
-                                .state_from_volume_energy(v / m, u_total / m, guesses[i])
-                                .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
-                            (p, tt, v, dv)
-                        }
-                        VolumeLaw::GasCharged { .. } => {
-                            let (p, tt) = gas_charged_state(props, law, m, u_total, guesses[i])
-                                .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
-                            (p, tt, law.gas_volume(p).0, 0.0)
-                        }
-                    };
-                    guesses[i] = (p, tt);
-                    *st = FluidState {
-                        p,
-                        t: tt,
-                        h: props.enthalpy(p, tt),
-                        rho: m / vol,
-                        cp: props.specific_heat(p, tt),
-                        volume: vol,
-                        dvdt,
-                        mass: m,
-                        dpdt: 0.0,
-                    };
-                }
-                FluidKind::OpenTank { pressure_pa, .. } => {
-                    let (m, h_total) = (y[s], y[s + 1]);
-                    if !(m > 0.0) {
-                        return Err(EvalError {
-                            message: format!(
-                                "open tank '{}': mass {m} kg is not positive (ran dry)",
-                                node.name
-                            ),
-                        });
-                    }
-                    let p = *pressure_pa;
-                    let tt = props
-                        .temperature_from_enthalpy(p, h_total / m, guesses[i].1)
-                        .ok_or_else(|| inversion_error(&node.name, m, h_total))?;
-                    guesses[i] = (p, tt);
-                    let v = props.specific_volume(p, tt);
-                    *st = FluidState {
-                        p,
-                        t: tt,
-                        h: h_total / m,
-                        rho: 1.0 / v,
-                        cp: props.specific_heat(p, tt),
-                        volume: m * v,
-                        dvdt: 0.0,
-                        mass: m,
-                        dpdt: 0.0,
-                    };
-                }
-                FluidKind::Imposed { pressure, volume, .. } => {
-                    let tt = y[s];
-                    let p = signals[*pressure];
-                    let dpdt = self.signals[*pressure].slope(t, &self.signals);
-                    let (vol, dvdt) = match volume {
-                        VolumeLaw::Fixed(v) => (*v, 0.0),
-                        _ => match volumes.iter().find(|x| x.0 == i) {
-                            Some(&(_, v, dv)) => (v, dv),
-                            None => {
-                                return Err(EvalError {
-                                    message: format!(
-                                        "fluid lump '{}': no component drives its volume",
-                                        node.name
-                                    ),
-                                })
-                            }
-                        },
-                    };
-                    let rho = props.density(p, tt);
-                    *st = FluidState {
-                        p,
-                        t: tt,
-                        h: props.enthalpy(p, tt),
-                        rho,
-                        cp: props.specific_heat(p, tt),
-                        volume: vol,
-                        dvdt,
-                        mass: rho * vol,
-                        dpdt,
-                    };
-                }
-                FluidKind::Junction => {
-                    let (p, tt) = (y[s], y[s + 1]);
-                    *st = FluidState {
-                        p,
-                        t: tt,
-                        h: props.enthalpy(p, tt),
-                        rho: props.density(p, tt),
-                        cp: props.specific_heat(p, tt),
-                        ..Default::default()
-                    };
-                }
-                FluidKind::Plenum {
-                    pressure,
-                    temperature,
-                } => {
-                    let (p, tt) = (signals[*pressure], signals[*temperature]);
-                    *st = FluidState {
-                        p,
-                        t: tt,
-                        h: props.enthalpy(p, tt),
-                        rho: props.density(p, tt),
-                        cp: props.specific_heat(p, tt),
-                        ..Default::default()
-                    };
-                }
-            }
-            if !(fluid[i].t > 0.0) || !fluid[i].p.is_finite() {
-                return Err(EvalError {
-                    message: format!(
-                        "fluid lump '{}': non-physical state p = {} Pa, T = {} K",
-                        node.name, fluid[i].p, fluid[i].t
-                    ),
-                });
-            }
+        for i in 0..nf {
+            let st = self.fluid_state(i, t, y, signals, volumes, guesses[i])?;
+            guesses[i] = (st.p, st.t);
+            fluid[i] = st;
         }
         drop(guesses);
         for (j, node) in self.thermal_nodes.iter().enumerate() {
@@ -1302,72 +1354,10 @@ impl System {
         let nc = self.components.len();
         for (i, node) in self.fluid_nodes.iter().enumerate() {
             let s = node.first_state;
-            let st = fluid[i];
             let (dm, de) = (acc.mass[i], acc.energy[i]);
-            let el = nc + i;
-            match &node.kind {
-                FluidKind::Tank(law) => {
-                    f[s] = dm;
-                    match law {
-                        VolumeLaw::GasCharged { .. } => {
-                            // U̇ = E − p V'(p) ṗ with ṗ = p_m ṁ + p_U U̇ (implicit function of the EOS)
-                            let (_, dvdp) = law.gas_volume(st.p);
-                            let (pm, pu) = gas_charged_pressure_derivatives(props, law, st.mass, st.p, st.t);
-                            let du = (de - st.p * dvdp * pm * dm) / (1.0 + st.p * dvdp * pu);
-                            let w = du - de;
-                            f[s + 1] = du;
-                            acc.ledger[el][account::BOUNDARY] += w;
-                            acc.ledger[el][account::THROUGHPUT] += w.abs();
-                        }
-                        _ => {
-                            let w = -st.p * st.dvdt;
-                            f[s + 1] = de + w;
-                            acc.ledger[el][account::BOUNDARY] += w;
-                            acc.ledger[el][account::THROUGHPUT] += w.abs();
-                        }
-                    }
-                }
-                FluidKind::OpenTank { .. } => {
-                    f[s] = dm;
-                    f[s + 1] = de;
-                }
-                FluidKind::Imposed { paper_compat, .. } => {
-                    let (p, tt) = (st.p, st.t);
-                    let v = 1.0 / st.rho;
-                    let beta = props.expansion(p, tt);
-                    // (T1): ρVc_p dT/dt = Σṁ_in (h_in − h) + Q + P + βTV dp/dt
-                    let dtdt = if *paper_compat {
-                        (de - st.h * dm) / (st.mass * props.specific_heat_cv(p, tt))
-                    } else {
-                        (de - st.h * dm + beta * tt * st.volume * st.dpdt) / (st.mass * st.cp)
-                    };
-                    f[s] = dtdt;
-                    // exchange with the pressure source: dE/dt − (E_in − p dV/dt)
-                    let (vt, vp) = (
-                        props.volume_temperature_derivative(p, tt),
-                        props.volume_pressure_derivative(p, tt),
-                    );
-                    let (ht, hp) = (st.cp, props.enthalpy_pressure_derivative(p, tt));
-                    let dv = vt * dtdt + vp * st.dpdt;
-                    let dh = ht * dtdt + hp * st.dpdt;
-                    let de_dt = st.dvdt * st.h / v + st.volume * (dh * v - st.h * dv) / (v * v)
-                        - st.dpdt * st.volume
-                        - p * st.dvdt;
-                    let w = -p * st.dvdt;
-                    let x = de_dt - de - w;
-                    let dm_src = st.dvdt / v - st.volume * dv / (v * v) - dm;
-                    acc.ledger[el][account::BOUNDARY] += w;
-                    acc.ledger[el][account::ADVECTED] += x;
-                    acc.ledger[el][account::MASS] += dm_src;
-                    acc.ledger[el][account::THROUGHPUT] += w.abs() + x.abs();
-                }
-                FluidKind::Junction => {
-                    f[s] = dm;
-                    let eps = self.settings.junction_regularisation_kg_per_s;
-                    f[s + 1] = (de - st.h * dm) / st.cp + eps * (node.initial.1 - st.t);
-                }
-                FluidKind::Plenum { .. } => {}
-            }
+            let k = self.node_states_count(i);
+            let rows = self.fluid_equations(i, &fluid[i], dm, de, Some(&mut acc.ledger[nc + i]));
+            f[s..s + k].copy_from_slice(&rows[..k]);
         }
         for (j, node) in self.thermal_nodes.iter().enumerate() {
             match node.kind {
@@ -1457,6 +1447,535 @@ impl System {
             }
         }
         Ok(())
+    }
+
+    /// Element-wise finite differences, step 1: evaluate at `(t, y)` and keep every
+    /// component's own contribution to its nodes. Returns false where the scheme does not
+    /// apply (see [`ColumnPlan::usable`]).
+    ///
+    /// Why: a column of the Jacobian changes only the components that read that unknown. A
+    /// column colouring of whole evaluations must give distinct colours to every pair of
+    /// unknowns that meet in some row, and one node radiating to ninety walls (the TVC
+    /// blanket) puts all ninety in one row: 93 evaluations per Jacobian for 183 unknowns. Here
+    /// a column costs the evaluations of its readers (two to four components) and of its own
+    /// node's properties.
+    pub fn prepare_columns(&mut self, t: f64, y: &[f64]) -> Result<bool, EvalError> {
+        if !self.columns.usable {
+            return Ok(false);
+        }
+        let mut cs = std::mem::take(&mut self.column_scratch);
+        let r = self.prepare_columns_into(&mut cs, t, y);
+        self.column_scratch = cs;
+        r.map(|_| true)
+    }
+
+    fn prepare_columns_into(&self, cs: &mut ColumnScratch, t: f64, y: &[f64]) -> Result<(), EvalError> {
+        cs.f0.resize(self.n, 0.0);
+        self.evaluate(t, y, &mut cs.f0, None, None)?;
+        cs.t = self
+            .frozen_time
+            .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
+        {
+            let sc = self.scratch.borrow();
+            cs.base_fluid.clone_from(&sc.fluid);
+            cs.base_thermal.clone_from(&sc.thermal);
+            cs.base_signals.clone_from(&sc.signals);
+            cs.volumes.clone_from(&sc.volumes);
+            cs.mass.clone_from(&sc.acc.mass);
+            cs.energy.clone_from(&sc.acc.energy);
+            cs.heat.clone_from(&sc.acc.heat);
+            cs.throughflow.clone_from(&sc.acc.throughflow);
+        }
+        cs.fluid.clone_from(&cs.base_fluid);
+        cs.thermal.clone_from(&cs.base_thermal);
+        cs.signals.clone_from(&cs.base_signals);
+        cs.y.clear();
+        cs.y.extend_from_slice(y);
+        cs.base_y.clear();
+        cs.base_y.extend_from_slice(y);
+        let (nf, nt) = (self.fluid_nodes.len(), self.thermal_nodes.len());
+        let local = &mut cs.local;
+        local.mass.resize(nf, 0.0);
+        local.energy.resize(nf, 0.0);
+        local.heat.resize(nt, 0.0);
+        local.throughflow.clone_from(&cs.throughflow);
+        local.ledger.resize(self.n_elements(), [0.0; account::COUNT]);
+        cs.d_fluid.resize(nf, [0.0; 3]);
+        cs.d_heat.resize(nt, 0.0);
+        cs.base.resize(*self.columns.offset.last().unwrap_or(&0), 0.0);
+        let mut base = std::mem::take(&mut cs.base);
+        for k in 0..self.components.len() {
+            let range = self.columns.offset[k]..self.columns.offset[k + 1];
+            self.component_contribution(k, cs, &mut base[range])?;
+        }
+        cs.base = base;
+        Ok(())
+    }
+
+    /// Component `k`'s contributions at the scratch's working point, in the layout of
+    /// [`ColumnPlan::offset`].
+    fn component_contribution(
+        &self,
+        k: usize,
+        cs: &mut ColumnScratch,
+        out: &mut [f64],
+    ) -> Result<(), EvalError> {
+        let plan = &self.columns;
+        let c = &self.components[k];
+        let local = &mut cs.local;
+        for &i in &plan.fluid_ports[k] {
+            local.mass[i] = 0.0;
+            local.energy[i] = 0.0;
+            // through-flows so far: the base point's, moved by the column's phase-1 components
+            local.throughflow[i] = cs.throughflow[i] + cs.d_fluid[i][2];
+        }
+        for &j in &plan.thermal_ports[k] {
+            local.heat[j] = 0.0;
+        }
+        local.ledger[k] = [0.0; account::COUNT];
+        let first = self.component_first_state[k];
+        let nown = self.n_own[k];
+        cs.own_rate.clear();
+        cs.own_rate.resize(nown, 0.0);
+        let mut ctx = Ctx {
+            t: cs.t,
+            fluid: &cs.fluid,
+            thermal: &cs.thermal,
+            signals: &cs.signals,
+            props: &*self.props,
+            own: &cs.y[first..first + nown],
+            own_rate: &mut cs.own_rate,
+            acc: local,
+            fluid_external: &self.fluid_external,
+            thermal_external: &self.thermal_external,
+            element: k,
+            outputs: None,
+        };
+        let r = c.eval(&mut ctx).map_err(|e| EvalError {
+            message: format!("{}: {}", c.name(), e.message),
+        });
+        let mut q = 0;
+        for &i in &plan.fluid_ports[k] {
+            out[q] = local.mass[i];
+            out[q + 1] = local.energy[i];
+            out[q + 2] = local.throughflow[i] - (cs.throughflow[i] + cs.d_fluid[i][2]);
+            q += 3;
+        }
+        for &j in &plan.thermal_ports[k] {
+            out[q] = local.heat[j];
+            q += 1;
+        }
+        out[q..q + nown].copy_from_slice(&cs.own_rate);
+        r
+    }
+
+    /// Element-wise finite differences, step 2: the change `Δf` (pairs of row and change,
+    /// not divided by the step) when the unknowns in `delta` (all of one node, component or
+    /// signal; pairs of unknown and change) move from the point [`System::prepare_columns`]
+    /// kept. Phase-2 components see the through-flows as the column's phase-1 components
+    /// moved them.
+    pub fn column_difference(
+        &mut self,
+        delta: &[(usize, f64)],
+        df: &mut Vec<(usize, f64)>,
+    ) -> Result<(), EvalError> {
+        let mut cs = std::mem::take(&mut self.column_scratch);
+        let r = self.column_difference_into(&mut cs, delta, df);
+        // restore the base point
+        for &(j, _) in delta {
+            match self.columns.owner[j] {
+                Owner::Fluid(i) => cs.fluid[i] = cs.base_fluid[i],
+                Owner::Thermal(n) => cs.thermal[n] = cs.base_thermal[n],
+                _ => {}
+            }
+            for &s in &self.columns.signals[j] {
+                cs.signals[s] = cs.base_signals[s];
+            }
+        }
+        for &(j, _) in delta {
+            cs.y[j] = cs.base_y[j];
+        }
+        for &i in &cs.touched_fluid {
+            cs.d_fluid[i] = [0.0; 3];
+        }
+        for &n in &cs.touched_thermal {
+            cs.d_heat[n] = 0.0;
+        }
+        cs.touched_fluid.clear();
+        cs.touched_thermal.clear();
+        self.column_scratch = cs;
+        r
+    }
+
+    fn column_difference_into(
+        &self,
+        cs: &mut ColumnScratch,
+        delta: &[(usize, f64)],
+        df: &mut Vec<(usize, f64)>,
+    ) -> Result<(), EvalError> {
+        df.clear();
+        let Some(&(j, _)) = delta.first() else {
+            return Ok(());
+        };
+        let plan = &self.columns;
+        for &(q, d) in delta {
+            cs.y[q] = cs.base_y[q] + d;
+        }
+        // the owner's properties
+        match plan.owner[j] {
+            Owner::Fluid(i) => {
+                let b = cs.base_fluid[i];
+                cs.fluid[i] = self.fluid_state(i, cs.t, &cs.y, &cs.signals, &cs.volumes, (b.p, b.t))?;
+                cs.touched_fluid.push(i);
+            }
+            Owner::Thermal(n) => {
+                let node = &self.thermal_nodes[n];
+                cs.thermal[n] = match &node.kind {
+                    ThermalKind::Diffusion(c) => c.temperature(cs.y[node.first_state]),
+                    _ => cs.y[node.first_state],
+                };
+                cs.touched_thermal.push(n);
+            }
+            _ => {}
+        }
+        // signals that depend on the column
+        for &s in &plan.signals[j] {
+            let first = self.signal_first_state[s];
+            let ns = self.n_signal_states[s];
+            let value = self.signals[s].value(
+                cs.t,
+                &cs.y[first..first + ns],
+                &SignalContext {
+                    signals: &cs.signals,
+                    fluid: &cs.fluid,
+                    thermal: &cs.thermal,
+                },
+            );
+            cs.signals[s] = value;
+        }
+        for &s in &plan.signals[j] {
+            let first = self.signal_first_state[s];
+            let ns = self.n_signal_states[s];
+            if ns == 0 {
+                continue;
+            }
+            cs.rates.clear();
+            cs.rates.resize(ns, 0.0);
+            self.signals[s].rates(
+                cs.t,
+                &cs.y[first..first + ns],
+                &SignalContext {
+                    signals: &cs.signals,
+                    fluid: &cs.fluid,
+                    thermal: &cs.thermal,
+                },
+                &mut cs.rates,
+            );
+            for q in 0..ns {
+                df.push((first + q, cs.rates[q] - cs.f0[first + q]));
+            }
+        }
+        // the components that read it
+        let mut one = std::mem::take(&mut cs.one);
+        let mut r = Ok(());
+        for &k in &plan.components[j] {
+            let (a, b) = (plan.offset[k], plan.offset[k + 1]);
+            one.clear();
+            one.resize(b - a, 0.0);
+            r = self.component_contribution(k, cs, &mut one);
+            if r.is_err() {
+                break;
+            }
+            let mut q = 0;
+            for &i in &plan.fluid_ports[k] {
+                if !cs.touched_fluid.contains(&i) {
+                    cs.touched_fluid.push(i);
+                }
+                for r in 0..3 {
+                    cs.d_fluid[i][r] += one[q + r] - cs.base[a + q + r];
+                }
+                q += 3;
+            }
+            for &n in &plan.thermal_ports[k] {
+                if !cs.touched_thermal.contains(&n) {
+                    cs.touched_thermal.push(n);
+                }
+                cs.d_heat[n] += one[q] - cs.base[a + q];
+                q += 1;
+            }
+            let first = self.component_first_state[k];
+            for (o, w) in (q..b - a).enumerate() {
+                df.push((first + o, one[w] - cs.base[a + w]));
+            }
+        }
+        cs.one = one;
+        r?;
+        // the equations of the nodes whose inflows changed (and of the owner, whose state did)
+        for &i in &cs.touched_fluid {
+            let s = self.fluid_nodes[i].first_state;
+            let k = self.node_states_count(i);
+            let [dm, de, _] = cs.d_fluid[i];
+            let rows = self.fluid_equations(i, &cs.fluid[i], cs.mass[i] + dm, cs.energy[i] + de, None);
+            for q in 0..k {
+                df.push((s + q, rows[q] - cs.f0[s + q]));
+            }
+        }
+        for &n in &cs.touched_thermal {
+            let node = &self.thermal_nodes[n];
+            if !matches!(node.kind, ThermalKind::Boundary { .. }) {
+                df.push((node.first_state, cs.d_heat[n]));
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of unknowns of fluid node `i` (2, 1 for an imposed-pressure lump, 0 for a plenum).
+    fn node_states_count(&self, i: usize) -> usize {
+        match self.fluid_nodes[i].kind {
+            FluidKind::Tank(_) | FluidKind::OpenTank { .. } | FluidKind::Junction => 2,
+            FluidKind::Imposed { .. } => 1,
+            FluidKind::Plenum { .. } => 0,
+        }
+    }
+
+    /// The equations of fluid node `i` (the rates or residuals of its unknowns, in order) from
+    /// its state and its net inflows of mass `dm` (kg/s) and energy `de` (W); books the
+    /// boundary work and the exchange with an imposed pressure source into `ledger`. Linear
+    /// in `(dm, de)` at a given state (the element-wise Jacobian relies on it).
+    fn fluid_equations(
+        &self,
+        i: usize,
+        st: &FluidState,
+        dm: f64,
+        de: f64,
+        ledger: Option<&mut [f64; account::COUNT]>,
+    ) -> [f64; 2] {
+        let props = &*self.props;
+        let node = &self.fluid_nodes[i];
+        let mut book = [0.0; account::COUNT];
+        let rows = match &node.kind {
+            FluidKind::Tank(law) => {
+                // boundary work: a gas charge's p dV (implicit in U̇), or a driven wall's −p dV/dt
+                let (du, w) = match law {
+                    VolumeLaw::GasCharged { .. } => {
+                        // U̇ = E − p V'(p) ṗ with ṗ = p_m ṁ + p_U U̇ (implicit function of the EOS)
+                        let (_, dvdp) = law.gas_volume(st.p);
+                        let (pm, pu) = gas_charged_pressure_derivatives(props, law, st.mass, st.p, st.t);
+                        let du = (de - st.p * dvdp * pm * dm) / (1.0 + st.p * dvdp * pu);
+                        (du, du - de)
+                    }
+                    _ => {
+                        let w = -st.p * st.dvdt;
+                        (de + w, w)
+                    }
+                };
+                book[account::BOUNDARY] = w;
+                book[account::THROUGHPUT] = w.abs();
+                [dm, du]
+            }
+            FluidKind::OpenTank { .. } => [dm, de],
+            FluidKind::Imposed { paper_compat, .. } => {
+                let (p, tt) = (st.p, st.t);
+                let v = 1.0 / st.rho;
+                let beta = props.expansion(p, tt);
+                // (T1): ρVc_p dT/dt = Σṁ_in (h_in − h) + Q + P + βTV dp/dt
+                let dtdt = if *paper_compat {
+                    (de - st.h * dm) / (st.mass * props.specific_heat_cv(p, tt))
+                } else {
+                    (de - st.h * dm + beta * tt * st.volume * st.dpdt) / (st.mass * st.cp)
+                };
+                if ledger.is_some() {
+                    // exchange with the pressure source: dE/dt − (E_in − p dV/dt)
+                    let (vt, vp) = (
+                        props.volume_temperature_derivative(p, tt),
+                        props.volume_pressure_derivative(p, tt),
+                    );
+                    let (ht, hp) = (st.cp, props.enthalpy_pressure_derivative(p, tt));
+                    let dv = vt * dtdt + vp * st.dpdt;
+                    let dh = ht * dtdt + hp * st.dpdt;
+                    let de_dt = st.dvdt * st.h / v + st.volume * (dh * v - st.h * dv) / (v * v)
+                        - st.dpdt * st.volume
+                        - p * st.dvdt;
+                    let w = -p * st.dvdt;
+                    let x = de_dt - de - w;
+                    let dm_src = st.dvdt / v - st.volume * dv / (v * v) - dm;
+                    book[account::BOUNDARY] = w;
+                    book[account::ADVECTED] = x;
+                    book[account::MASS] = dm_src;
+                    book[account::THROUGHPUT] = w.abs() + x.abs();
+                }
+                [dtdt, 0.0]
+            }
+            FluidKind::Junction => {
+                let eps = self.settings.junction_regularisation_kg_per_s;
+                [dm, (de - st.h * dm) / st.cp + eps * (node.initial.1 - st.t)]
+            }
+            FluidKind::Plenum { .. } => [0.0, 0.0],
+        };
+        if let Some(l) = ledger {
+            for (a, b) in l.iter_mut().zip(book) {
+                *a += b;
+            }
+        }
+        rows
+    }
+
+    /// The state of fluid node `i` at `(t, y)` from its unknowns (EOS inversion from `guess`,
+    /// the last p, T), the signals it reads and the volumes components drive.
+    fn fluid_state(
+        &self,
+        i: usize,
+        t: f64,
+        y: &[f64],
+        signals: &[f64],
+        volumes: &[(usize, f64, f64)],
+        guess: (f64, f64),
+    ) -> Result<FluidState, EvalError> {
+        let props = &*self.props;
+        let node = &self.fluid_nodes[i];
+        let s = node.first_state;
+        let st = match &node.kind {
+            FluidKind::Tank(law) => {
+                let (m, u_total) = (y[s], y[s + 1]);
+                if !(m > 0.0) {
+                    return Err(EvalError {
+                        message: format!("fluid lump '{}': mass {m} kg is not positive", node.name),
+                    });
+                }
+                let (p, tt, vol, dvdt) = match law {
+                    VolumeLaw::Fixed(v) => {
+                        let (p, tt) = props
+                            .state_from_volume_energy(v / m, u_total / m, guess)
+                            .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
+                        (p, tt, *v, 0.0)
+                    }
+                    VolumeLaw::Driven => {
+                        let Some(&(_, v, dv)) = volumes.iter().find(|x| x.0 == i) else {
+                            return Err(EvalError {
+                                message: format!(
+                                    "fluid lump '{}': no component drives its volume",
+                                    node.name
+                                ),
+                            });
+                        };
+                        if !(v > 0.0) {
+                            return Err(EvalError {
+                                message: format!("fluid lump '{}': volume {v} m3 is not positive", node.name),
+                            });
+                        }
+                        let (p, tt) = props
+                            .state_from_volume_energy(v / m, u_total / m, guess)
+                            .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
+                        (p, tt, v, dv)
+                    }
+                    VolumeLaw::GasCharged { .. } => {
+                        let (p, tt) = gas_charged_state(props, law, m, u_total, guess)
+                            .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
+                        (p, tt, law.gas_volume(p).0, 0.0)
+                    }
+                };
+                FluidState {
+                    p,
+                    t: tt,
+                    h: props.enthalpy(p, tt),
+                    rho: m / vol,
+                    cp: props.specific_heat(p, tt),
+                    volume: vol,
+                    dvdt,
+                    mass: m,
+                    dpdt: 0.0,
+                }
+            }
+            FluidKind::OpenTank { pressure_pa, .. } => {
+                let (m, h_total) = (y[s], y[s + 1]);
+                if !(m > 0.0) {
+                    return Err(EvalError {
+                        message: format!("open tank '{}': mass {m} kg is not positive (ran dry)", node.name),
+                    });
+                }
+                let p = *pressure_pa;
+                let tt = props
+                    .temperature_from_enthalpy(p, h_total / m, guess.1)
+                    .ok_or_else(|| inversion_error(&node.name, m, h_total))?;
+                let v = props.specific_volume(p, tt);
+                FluidState {
+                    p,
+                    t: tt,
+                    h: h_total / m,
+                    rho: 1.0 / v,
+                    cp: props.specific_heat(p, tt),
+                    volume: m * v,
+                    dvdt: 0.0,
+                    mass: m,
+                    dpdt: 0.0,
+                }
+            }
+            FluidKind::Imposed { pressure, volume, .. } => {
+                let tt = y[s];
+                let p = signals[*pressure];
+                let dpdt = self.signals[*pressure].slope(t, &self.signals);
+                let (vol, dvdt) = match volume {
+                    VolumeLaw::Fixed(v) => (*v, 0.0),
+                    _ => match volumes.iter().find(|x| x.0 == i) {
+                        Some(&(_, v, dv)) => (v, dv),
+                        None => {
+                            return Err(EvalError {
+                                message: format!(
+                                    "fluid lump '{}': no component drives its volume",
+                                    node.name
+                                ),
+                            })
+                        }
+                    },
+                };
+                let rho = props.density(p, tt);
+                FluidState {
+                    p,
+                    t: tt,
+                    h: props.enthalpy(p, tt),
+                    rho,
+                    cp: props.specific_heat(p, tt),
+                    volume: vol,
+                    dvdt,
+                    mass: rho * vol,
+                    dpdt,
+                }
+            }
+            FluidKind::Junction => {
+                let (p, tt) = (y[s], y[s + 1]);
+                FluidState {
+                    p,
+                    t: tt,
+                    h: props.enthalpy(p, tt),
+                    rho: props.density(p, tt),
+                    cp: props.specific_heat(p, tt),
+                    ..Default::default()
+                }
+            }
+            FluidKind::Plenum {
+                pressure,
+                temperature,
+            } => {
+                let (p, tt) = (signals[*pressure], signals[*temperature]);
+                FluidState {
+                    p,
+                    t: tt,
+                    h: props.enthalpy(p, tt),
+                    rho: props.density(p, tt),
+                    cp: props.specific_heat(p, tt),
+                    ..Default::default()
+                }
+            }
+        };
+        if !(st.t > 0.0) || !st.p.is_finite() {
+            return Err(EvalError {
+                message: format!(
+                    "fluid lump '{}': non-physical state p = {} Pa, T = {} K",
+                    node.name, st.p, st.t
+                ),
+            });
+        }
+        Ok(st)
     }
 
     /// Whether any lump's last evaluated pressure is below the vapour pressure (a cheap test after
@@ -1750,6 +2269,16 @@ impl OdeSystem for System {
     }
     fn rhs(&mut self, t: f64, y: &[f64], f: &mut [f64]) -> Result<(), EvalError> {
         self.evaluate(t, y, f, None, None)
+    }
+    fn prepare_columns(&mut self, t: f64, y: &[f64]) -> Result<bool, EvalError> {
+        System::prepare_columns(self, t, y)
+    }
+    fn column_difference(
+        &mut self,
+        delta: &[(usize, f64)],
+        df: &mut Vec<(usize, f64)>,
+    ) -> Result<(), EvalError> {
+        System::column_difference(self, delta, df)
     }
     fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError> {
         let mut f = std::mem::take(&mut self.quad_scratch);
