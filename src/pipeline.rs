@@ -33,6 +33,7 @@
 //! kind = "reduce"                     # `lumpkit reduce`: lump file <name>.lump.toml, plots,
 //! mesh = "meshes/manifold.msh"        # report; the step fails when the fit misses its target
 //! spec = "meshes/manifold.toml"       # (default: the mesh's .toml beside it)
+//! lump_file = "fits/manifold.lump.toml"   # reduce, fit: instead of <out>/<name>.lump.toml
 //!
 //! [[steps]]
 //! name = "manifold-soak"
@@ -358,6 +359,9 @@ pub struct StepConfig {
     /// Write a VTU of the final field.
     #[serde(default)]
     pub vtu: bool,
+    /// Where the lump file goes (reduce, fit; default `<out>/<name>.lump.toml`): a pipeline
+    /// that regenerates the shipped `fits/*.lump.toml` names them here.
+    pub lump_file: Option<PathBuf>,
 }
 
 /// A pipeline file.
@@ -534,6 +538,9 @@ pub fn run(
     );
     let mut steps_json = Vec::new();
     let mut checks = Vec::new();
+    // (step, circuit name, fluid margins) of every simulate step whose circuit names its
+    // fluid's service range: the cases side by side at the end of the report
+    let mut margins = Vec::new();
     let mut files = Vec::new();
     for step in &cfg.steps {
         log(&format!("== step '{}' ({})", step.name, step.kind));
@@ -715,7 +722,10 @@ pub fn run(
                 let r = &red.result;
                 log(&crate::reduce::report::summary(r));
                 let target = spec.bind(&m).map_err(|e| serr(e.to_string()))?.fit.target_error;
-                let lump = out.join(format!("{}.lump.toml", step.name));
+                let lump = step
+                    .lump_file
+                    .clone()
+                    .unwrap_or_else(|| out.join(format!("{}.lump.toml", step.name)));
                 red.lump
                     .write(&lump)
                     .map_err(|e| serr(format!("{}: {e}", lump.display())))?;
@@ -743,7 +753,10 @@ pub fn run(
                         "fit steps need the lumpkit command line (run them with `lumpkit pipeline`)".into(),
                     ));
                 };
-                let lump = out.join(format!("{}.lump.toml", step.name));
+                let lump = step
+                    .lump_file
+                    .clone()
+                    .unwrap_or_else(|| out.join(format!("{}.lump.toml", step.name)));
                 let plots = out.join(&step.name);
                 // the fit prints its own summary; the report keeps it
                 let (written, summary) = runner(&args, &lump, &plots).map_err(serr)?;
@@ -780,6 +793,9 @@ pub fn run(
                     crate::network::output::markdown(&c.name, &path, &c.report, &r).replacen("# ", "### ", 1)
                 );
                 steps_json.push(json!({"name": step.name, "kind": "simulate", "summary": crate::network::output::summary_json(&c.name, &r)}));
+                if let Some(m) = crate::network::output::fluid_margins(&c.report, &r) {
+                    margins.push((step.name.clone(), c.name.clone(), m));
+                }
                 if let Some(e) = r.error {
                     return Err(serr(format!("simulation failed {e}")));
                 }
@@ -792,6 +808,23 @@ pub fn run(
             }
             _ => unreachable!("validated in PipelineConfig::read"),
         }
+    }
+    if margins.len() > 1 {
+        let _ = writeln!(
+            md,
+            "## Fluid temperature margins of the simulated cases\n\nThe coldest and the hottest fluid lump of each run against its fluid's service range (each case's own report lists every lump).\n\n| step | circuit | coldest lump | min (K) | margin to min (K) | hottest lump | max (K) | margin to max (K) |\n|---|---|---|---|---|---|---|---|"
+        );
+        for (step, name, m) in &margins {
+            if let (Some((cold, tmin)), Some((hot, tmax))) = (m.coldest(), m.hottest()) {
+                let _ = writeln!(
+                    md,
+                    "| {step} | {name} | {cold} | {tmin:.2} | {:.2} | {hot} | {tmax:.2} | {:.2} |",
+                    tmin - m.range_k.0,
+                    m.range_k.1 - tmax
+                );
+            }
+        }
+        let _ = writeln!(md);
     }
     if !checks.is_empty() {
         let _ = writeln!(md, "## Checks\n\n| step | group | expected [W] | computed [W] | error | tolerance | source | result |\n|---|---|---|---|---|---|---|---|");

@@ -5,6 +5,7 @@
 use lumpkit::network::circuit;
 use lumpkit::network::output::metric_value;
 use lumpkit::network::run::{run, RunResult};
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 fn tempdir(tag: &str) -> PathBuf {
@@ -77,6 +78,80 @@ parameters = { cell = "slow", c = 400 }
         let exact = 300.0 + 100.0 * (-2.0 * 200.0 / c).exp();
         let t = at(&r, &format!("{cell}.temperature_k"), 200.0);
         assert!((t - exact).abs() < 1e-5, "{cell}: {t} vs {exact}");
+    }
+}
+
+const TWO_CELLS: &str = r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 200.0
+output_interval_s = 50.0
+rtol = 1e-9
+atol_temperature_k = 1e-9
+[[node]]
+name = "ambient"
+type = "boundary"
+temperature_k = 300.0
+[[node]]
+name = "fast"
+type = "diffusion"
+capacitance_j_per_k = 100.0
+temperature_k = 400.0
+[[node]]
+name = "slow"
+type = "diffusion"
+capacitance_j_per_k = 400.0
+temperature_k = 400.0
+[[component]]
+name = "fast.g"
+type = "conductor"
+a = "fast"
+b = "ambient"
+conductance_w_per_k = 2.0
+[[component]]
+name = "slow.g"
+type = "conductor"
+a = "slow"
+b = "ambient"
+conductance_w_per_k = 3.0
+"#;
+
+#[test]
+fn wildcard_and_scale_overrides_vary_a_group_of_fields() {
+    // "*.g.conductance_w_per_k:scale" = 1.5 multiplies both conductances (2 -> 3, 3 -> 4.5):
+    // each cell then follows T = 300 + 100 exp(-G t / C) exactly with its own scaled G.
+    let ov = BTreeMap::from([("*.g.conductance_w_per_k:scale".to_string(), 1.5)]);
+    let mut c = circuit::parse(TWO_CELLS, Path::new("cells.toml"), &ov).unwrap_or_else(|e| panic!("{e}"));
+    let r = run(&mut c.system, &c.run, |_| {});
+    assert!(r.error.is_none(), "{:?}", r.error);
+    for (cell, g, cap) in [("fast", 3.0_f64, 100.0_f64), ("slow", 4.5, 400.0)] {
+        let exact = 300.0 + 100.0 * (-g * 200.0 / cap).exp();
+        let t = at(&r, &format!("{cell}.temperature_k"), 200.0);
+        assert!((t - exact).abs() < 1e-5, "{cell}: {t} vs {exact}");
+    }
+    // a pattern sets (without :scale) every match; one that matches nothing is an error naming it
+    let ov = BTreeMap::from([("s*.capacitance_j_per_k".to_string(), 50.0)]);
+    let mut c = circuit::parse(TWO_CELLS, Path::new("cells.toml"), &ov).unwrap_or_else(|e| panic!("{e}"));
+    let r = run(&mut c.system, &c.run, |_| {});
+    for (cell, g, cap) in [("fast", 2.0_f64, 100.0_f64), ("slow", 3.0, 50.0)] {
+        let exact = 300.0 + 100.0 * (-g * 200.0 / cap).exp();
+        let t = at(&r, &format!("{cell}.temperature_k"), 200.0);
+        assert!((t - exact).abs() < 1e-5, "{cell}: {t} vs {exact}");
+    }
+    for (key, needle) in [
+        (
+            "nothing*.capacitance_j_per_k",
+            "no lump, node, component or signal matching 'nothing*'",
+        ),
+        ("fast.g.a:scale", "not a number to scale"),
+    ] {
+        let ov = BTreeMap::from([(key.to_string(), 2.0)]);
+        let e = circuit::parse(TWO_CELLS, Path::new("cells.toml"), &ov)
+            .err()
+            .unwrap_or_else(|| panic!("{key} must fail"))
+            .to_string();
+        assert!(e.contains("cells.toml") && e.contains(needle), "{key}: {e}");
     }
 }
 

@@ -2,8 +2,10 @@
 //! a shortened timeline (conditioning, gimbal check, liftoff, TPA on GHe then GH2), against
 //! values recorded from this very circuit.
 //!
-//! Provenance of the golden values: `lumpkit simulate examples/tvc/golden.toml` at the commit
-//! that added this test (session 14), release build, `rtol = 1e-5` from mission.toml.
+//! Provenance of the golden values: `lumpkit simulate examples/tvc/golden.toml`, release build,
+//! `rtol = 1e-5` from mission.toml; recorded in session 14, re-recorded in session 15 when the
+//! circulation duty became a cone-temperature feed-forward plus a PID trim (the reservoir and
+//! the actuator inlets of the shortened conditioning are warmer by 1 to 17 K).
 //!
 //! Tolerances: two runs of the same physics that differ only in the integrator's step-size
 //! heuristics (with and without the Newton step ceiling of `bdf.rs`) moved these values by up
@@ -17,23 +19,23 @@ use std::path::Path;
 
 /// (column, time in s, golden value).
 const GOLDEN: &[(&str, f64, f64)] = &[
-    // conditioning: the reservoir cooling under the PID's duty
-    ("a_res.temperature_k", 720.0, 288.24633378),
-    ("a_res.temperature_k", 800.0, 287.98277505),
-    ("a_rock_sv.temperature_k", 800.0, 275.35800705),
-    ("blanket.temperature_k", 800.0, 264.24005552),
+    // conditioning: the reservoir under the feed-forward duty and its PID trim
+    ("a_res.temperature_k", 720.0, 289.18641589),
+    ("a_res.temperature_k", 800.0, 289.48024674),
+    ("a_rock_sv.temperature_k", 800.0, 292.12962793),
+    ("blanket.temperature_k", 800.0, 264.40566315),
     // end of the gimbal check: the TPA charged the accumulator, throttling heated the actuators
-    ("a_rock_sv.temperature_k", 830.0, 302.4589964),
-    ("a_tilt_sv.temperature_k", 830.0, 302.43072011),
-    ("a_acc.pressure_pa", 830.0, 22806190.157),
+    ("a_rock_sv.temperature_k", 830.0, 306.74040411),
+    ("a_tilt_sv.temperature_k", 830.0, 306.71410689),
+    ("a_acc.pressure_pa", 830.0, 22805903.863),
     // ascent on GH2: the TPA's loss heat, the blanket falling towards the cone once the purge stops
-    ("a_res.temperature_k", 1000.0, 308.74155908),
-    ("a_rock_sv.temperature_k", 1000.0, 313.34630216),
-    ("a_tilt_sv.temperature_k", 1000.0, 313.40021782),
-    ("a_tpa_body.temperature_k", 1000.0, 294.20439699),
-    ("a_case.temperature_k", 1000.0, 314.86974175),
-    ("blanket.temperature_k", 1000.0, 157.186058),
-    ("a_acc.pressure_pa", 1000.0, 22887383.625),
+    ("a_res.temperature_k", 1000.0, 312.44913108),
+    ("a_rock_sv.temperature_k", 1000.0, 317.48608520),
+    ("a_tilt_sv.temperature_k", 1000.0, 317.53876475),
+    ("a_tpa_body.temperature_k", 1000.0, 295.43930671),
+    ("a_case.temperature_k", 1000.0, 317.72313488),
+    ("blanket.temperature_k", 1000.0, 158.79874275),
+    ("a_acc.pressure_pa", 1000.0, 22887002.545),
 ];
 
 #[test]
@@ -63,7 +65,20 @@ fn the_tvc_golden_run_reproduces_its_recorded_values() {
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
-    // the two identical power circuits stay identical at every output
+    // The two power circuits are identical and see the same cone, purge and TPA: they agree to
+    // round-off until the first circulation pump runs. Pump 2 (circuit b) lags pump 1 by 180 s,
+    // so from then on they differ, and must (the lag is real).
+    let (p1, p2) = (col("pump1.value"), col("pump2.value"));
+    let first_pump = r
+        .rows
+        .iter()
+        .position(|row| row[p1] > 0.5 || row[p2] > 0.5)
+        .expect("a circulation pump runs in the golden timeline");
+    assert!(
+        first_pump >= 10,
+        "the pumps start at row {first_pump}: too early to compare the sides"
+    );
+    let mut differ = false;
     for side_a in [
         "a_res.temperature_k",
         "a_rock_sv.temperature_k",
@@ -72,14 +87,23 @@ fn the_tvc_golden_run_reproduces_its_recorded_values() {
         let side_b = side_a.replacen("a_", "b_", 1);
         let (ka, kb) = (col(side_a), col(&side_b));
         let tol = if side_a.ends_with("_pa") { 1.0 } else { 1e-4 };
-        for row in &r.rows {
-            assert!(
-                (row[ka] - row[kb]).abs() < tol,
-                "t = {} s: {side_a} {} vs {side_b} {}",
-                row[0],
-                row[ka],
-                row[kb]
-            );
+        for (i, row) in r.rows.iter().enumerate() {
+            let d = (row[ka] - row[kb]).abs();
+            if i < first_pump {
+                assert!(
+                    d < tol,
+                    "t = {} s: {side_a} {} vs {side_b} {}",
+                    row[0],
+                    row[ka],
+                    row[kb]
+                );
+            } else if d > 100.0 * tol {
+                differ = true;
+            }
         }
     }
+    assert!(
+        differ,
+        "the sides never differ although their pumps run 180 s apart"
+    );
 }

@@ -2314,8 +2314,6 @@ fn read_component(
     })
 }
 
-/// Apply `"section-or-name.field" = value` overrides: a name of a lump, node, component or
-/// signal, or `simulation`/`circuit`, then a field.
 /// `[[include]] file = "part.toml", parameters = { side = "a" }`: the part's text with every
 /// `${key}` replaced by its parameter is read as TOML; its arrays of tables (signals, lumps,
 /// nodes, components, plots, metrics) follow the including file's, and its single tables
@@ -2423,50 +2421,104 @@ fn expand_includes(root: &mut toml::Table, file: &Path, depth: usize) -> Result<
     Ok(())
 }
 
+/// Apply `"section-or-name.field" = value` overrides: a name of a lump, node, component or
+/// signal, or `simulation`/`circuit`, then a field. The name may hold `*` wildcards (every
+/// match that has the field), and `name.field:scale` multiplies the field by the value instead
+/// of setting it (a sensitivity study scales a group of different values together).
 fn apply_overrides(
     root: &mut toml::Table,
     overrides: &BTreeMap<String, f64>,
     file: &Path,
 ) -> Result<(), CircuitError> {
     for (key, value) in overrides {
-        let (obj, field) = key.rsplit_once('.').ok_or_else(|| CircuitError::Field {
+        let bad = |message: String| CircuitError::Field {
             file: file.into(),
             place: key.clone(),
-            message: "an override is 'name.field'".into(),
-        })?;
-        let mut done = false;
+            message,
+        };
+        // `name.field:scale` multiplies the field instead of setting it
+        let (target, scale) = match key.strip_suffix(":scale") {
+            Some(t) => (t, true),
+            None => (key.as_str(), false),
+        };
+        let (obj, field) = target
+            .rsplit_once('.')
+            .ok_or_else(|| bad("an override is 'name.field' (or 'name.field:scale')".into()))?;
+        let set = |t: &mut toml::Table, what: &str| -> Result<(), CircuitError> {
+            let new = if scale {
+                let old = t
+                    .get(field)
+                    .and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)));
+                let old = old.ok_or_else(|| {
+                    bad(format!(
+                        "'{what}'.{field} is {}, not a number to scale",
+                        t.get(field).map_or("missing".to_string(), |v| v.to_string())
+                    ))
+                })?;
+                old * value
+            } else {
+                *value
+            };
+            t.insert(field.to_string(), toml::Value::Float(new));
+            Ok(())
+        };
+        let mut matched = 0;
         if obj == "simulation" || obj == "circuit" {
             if let Some(toml::Value::Table(t)) = root.get_mut(obj) {
-                t.insert(field.to_string(), toml::Value::Float(*value));
-                done = true;
+                set(t, obj)?;
+                matched += 1;
             }
         }
         for section in ["lump", "node", "component", "signal"] {
             if let Some(toml::Value::Array(a)) = root.get_mut(section) {
                 for v in a.iter_mut() {
                     if let Some(t) = v.as_table_mut() {
-                        if t.get("name").and_then(|n| n.as_str()) == Some(obj) {
-                            if !t.contains_key(field) {
-                                return Err(CircuitError::Field {
-                                    file: file.into(),
-                                    place: key.clone(),
-                                    message: format!("'{obj}' has no field '{field}' to vary"),
-                                });
-                            }
-                            t.insert(field.to_string(), toml::Value::Float(*value));
-                            done = true;
+                        let Some(name) = t.get("name").and_then(|n| n.as_str()).map(str::to_string) else {
+                            continue;
+                        };
+                        if !glob_match(obj, &name) {
+                            continue;
                         }
+                        if !t.contains_key(field) {
+                            if obj.contains('*') {
+                                // a pattern varies the field where it exists
+                                continue;
+                            }
+                            return Err(bad(format!("'{obj}' has no field '{field}' to vary")));
+                        }
+                        set(t, &name)?;
+                        matched += 1;
                     }
                 }
             }
         }
-        if !done {
-            return Err(CircuitError::Field {
-                file: file.into(),
-                place: key.clone(),
-                message: format!("no lump, node, component or signal named '{obj}'"),
-            });
+        if matched == 0 {
+            return Err(bad(if obj.contains('*') {
+                format!("no lump, node, component or signal matching '{obj}' has a field '{field}'")
+            } else {
+                format!("no lump, node, component or signal named '{obj}'")
+            }));
         }
     }
     Ok(())
+}
+
+/// Whether `name` matches `pattern`, where `*` stands for any run of characters (or none).
+fn glob_match(pattern: &str, name: &str) -> bool {
+    let parts: Vec<&str> = pattern.split('*').collect();
+    if parts.len() == 1 {
+        return pattern == name;
+    }
+    let (first, last) = (parts[0], parts[parts.len() - 1]);
+    if !name.starts_with(first) || name.len() < first.len() + last.len() || !name.ends_with(last) {
+        return false;
+    }
+    let mut rest = &name[first.len()..name.len() - last.len()];
+    for part in &parts[1..parts.len() - 1] {
+        match rest.find(part) {
+            Some(i) => rest = &rest[i + part.len()..],
+            None => return false,
+        }
+    }
+    true
 }

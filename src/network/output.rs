@@ -179,6 +179,60 @@ pub fn write_all(out: &Path, plot_dir: &Path, c: &Circuit, r: &RunResult) -> Res
     Ok(files)
 }
 
+/// Every fluid lump's extreme temperatures against the fluid's service range.
+#[derive(Debug, Clone)]
+pub struct FluidMargins {
+    /// The service range (K).
+    pub range_k: (f64, f64),
+    /// Per fluid lump: name, lowest and highest temperature of the run (K).
+    pub lumps: Vec<(String, f64, f64)>,
+}
+
+impl FluidMargins {
+    /// The coldest lump and its temperature (K).
+    pub fn coldest(&self) -> Option<(&str, f64)> {
+        self.lumps
+            .iter()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .map(|(n, t, _)| (n.as_str(), *t))
+    }
+
+    /// The hottest lump and its temperature (K).
+    pub fn hottest(&self) -> Option<(&str, f64)> {
+        self.lumps
+            .iter()
+            .max_by(|a, b| a.2.total_cmp(&b.2))
+            .map(|(n, _, t)| (n.as_str(), *t))
+    }
+
+    /// The smallest margin to either end of the range (K) and its lump.
+    pub fn smallest(&self) -> Option<(f64, &str)> {
+        self.lumps
+            .iter()
+            .map(|(n, lo, hi)| ((lo - self.range_k.0).min(self.range_k.1 - hi), n.as_str()))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+    }
+}
+
+/// The margins of a run whose circuit names its fluid's service range (`None` otherwise).
+pub fn fluid_margins(spec: &ReportSpec, r: &RunResult) -> Option<FluidMargins> {
+    let range_k = spec.allowed_temperature_k?;
+    let summary = variable_summary(r);
+    let lumps = spec
+        .fluid_lumps
+        .iter()
+        .filter_map(|lump| {
+            let v = summary.get(&format!("{lump}.temperature_k"))?;
+            Some((
+                lump.clone(),
+                v["min"].as_f64().unwrap_or(f64::NAN),
+                v["max"].as_f64().unwrap_or(f64::NAN),
+            ))
+        })
+        .collect();
+    Some(FluidMargins { range_k, lumps })
+}
+
 /// The Markdown summary: run figures, ledger, extreme temperatures and pressures of every lump.
 pub fn markdown(name: &str, circuit_file: &Path, spec: &ReportSpec, r: &RunResult) -> String {
     let l = &r.ledger;
@@ -247,26 +301,16 @@ pub fn markdown(name: &str, circuit_file: &Path, spec: &ReportSpec, r: &RunResul
             s += &format!("| {} | {v:.6} | {lim} | {ok} | {} |\n", m.name, m.description);
         }
     }
-    if let Some((lo, hi)) = spec.allowed_temperature_k {
+    if let Some(m) = fluid_margins(spec, r) {
         s += &format!(
-            "\n## Fluid temperatures against the service range {lo:.2} K … {hi:.2} K ({:.1} °C … {:.1} °C)\n\n| lump | min (K) | max (K) | margin to min (K) | margin to max (K) | |\n|---|---|---|---|---|---|\n",
-            lo - 273.15,
-            hi - 273.15
+            "\n## Fluid temperatures against the service range {:.2} K … {:.2} K ({:.1} °C … {:.1} °C)\n\n| lump | min (K) | max (K) | margin to min (K) | margin to max (K) | |\n|---|---|---|---|---|---|\n",
+            m.range_k.0,
+            m.range_k.1,
+            m.range_k.0 - 273.15,
+            m.range_k.1 - 273.15
         );
-        let summary = variable_summary(r);
-        let mut worst = (f64::INFINITY, String::new());
-        for lump in &spec.fluid_lumps {
-            let Some(v) = summary.get(&format!("{lump}.temperature_k")) else {
-                continue;
-            };
-            let (tmin, tmax) = (
-                v["min"].as_f64().unwrap_or(f64::NAN),
-                v["max"].as_f64().unwrap_or(f64::NAN),
-            );
-            let (m_lo, m_hi) = (tmin - lo, hi - tmax);
-            if m_lo.min(m_hi) < worst.0 {
-                worst = (m_lo.min(m_hi), lump.clone());
-            }
+        for (lump, tmin, tmax) in &m.lumps {
+            let (m_lo, m_hi) = (tmin - m.range_k.0, m.range_k.1 - tmax);
             let ok = if m_lo >= 0.0 && m_hi >= 0.0 {
                 "in range"
             } else {
@@ -274,8 +318,8 @@ pub fn markdown(name: &str, circuit_file: &Path, spec: &ReportSpec, r: &RunResul
             };
             s += &format!("| {lump} | {tmin:.3} | {tmax:.3} | {m_lo:.3} | {m_hi:.3} | {ok} |\n");
         }
-        if worst.0.is_finite() {
-            s += &format!("\nSmallest margin: {:.3} K ({}).\n", worst.0, worst.1);
+        if let Some((margin, lump)) = m.smallest() {
+            s += &format!("\nSmallest margin: {margin:.3} K ({lump}).\n");
         }
     }
     if !spec.notes.is_empty() {

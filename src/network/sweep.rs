@@ -7,7 +7,8 @@
 //! [study]
 //! circuit = "closed_loop.toml"       # relative to the study file
 //! method = "one-at-a-time"           # grid | one-at-a-time | monte-carlo
-//! outputs = ["high.temperature_k:max", "low.temperature_k:final"]   # column:min|max|final|mean
+//! outputs = ["high.temperature_k:max", "low.temperature_k:final"]   # column:min|max|final|mean,
+//!                                    # or "<metric name>:metric" for a [[metric]] of the circuit
 //! samples = 64                       # monte-carlo
 //! seed = 1                           # monte-carlo
 //!
@@ -22,7 +23,8 @@
 //! Monte Carlo draws each parameter uniformly in [low, high] from a seeded generator
 //! (SplitMix64), so a study is reproducible.
 
-use super::circuit::{self, CircuitError};
+use super::circuit::{self, CircuitError, ReportSpec};
+use super::output::metric_value;
 use super::run::{run, RunResult};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -60,7 +62,7 @@ pub struct Parameter {
 pub struct OutputSpec {
     /// Column name.
     pub column: String,
-    /// min | max | final | mean.
+    /// min | max | final | mean, or metric (then `column` names a `[[metric]]`).
     pub stat: String,
 }
 
@@ -70,7 +72,14 @@ impl OutputSpec {
         format!("{}:{}", self.column, self.stat)
     }
 
-    fn value(&self, r: &RunResult) -> f64 {
+    fn value(&self, r: &RunResult, report: &ReportSpec) -> f64 {
+        if self.stat == "metric" {
+            return report
+                .metrics
+                .iter()
+                .find(|m| m.name == self.column)
+                .map_or(f64::NAN, |m| metric_value(m, r));
+        }
         let Some(v) = r.series(&self.column) else {
             return f64::NAN;
         };
@@ -171,11 +180,11 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
                     .as_str()
                     .ok_or_else(|| err(path, "study.outputs", "entries are strings 'column:stat'"))?;
                 let (c, st) = s.rsplit_once(':').unwrap_or((s, "final"));
-                if !["min", "max", "final", "mean"].contains(&st) {
+                if !["min", "max", "final", "mean", "metric"].contains(&st) {
                     return Err(err(
                         path,
                         "study.outputs",
-                        format!("'{s}': the statistic is min, max, final or mean"),
+                        format!("'{s}': the statistic is min, max, final, mean or metric"),
                     ));
                 }
                 Ok(OutputSpec {
@@ -263,7 +272,15 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
     let c = circuit::parse(&text, &circuit_path, &nominal)?;
     let cols = super::run::columns(&c.system);
     for o in &outputs {
-        if !cols.contains(&o.column) {
+        if o.stat == "metric" {
+            if !c.report.metrics.iter().any(|m| m.name == o.column) {
+                return Err(err(
+                    path,
+                    "study.outputs",
+                    format!("the circuit has no [[metric]] '{}'", o.column),
+                ));
+            }
+        } else if !cols.contains(&o.column) {
             return Err(err(
                 path,
                 "study.outputs",
@@ -377,7 +394,7 @@ pub fn run_study(
                         let res = run(&mut c.system, &c.run, |_| {});
                         StudyRun {
                             values: sets[i].clone(),
-                            outputs: study.outputs.iter().map(|o| o.value(&res)).collect(),
+                            outputs: study.outputs.iter().map(|o| o.value(&res, &c.report)).collect(),
                             energy_residual_relative: res.ledger.energy_residual_relative,
                             wall_time_s: res.wall_time_s,
                             error: res.error.map(|e| e.to_string()),

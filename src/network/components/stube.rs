@@ -75,14 +75,15 @@ impl TubeGeometry {
             _ => hi,
         };
         for _ in 0..100 {
-            let r = self.loss(m, rho, mu) - target;
+            let loss = self.loss(m, rho, mu);
+            let r = loss - target;
             if r > 0.0 {
                 hi = m;
             } else {
                 lo = m;
             }
             let h = 1e-7 * m.max(1e-12);
-            let d = (self.loss(m + h, rho, mu) - self.loss(m, rho, mu)) / h;
+            let d = (self.loss(m + h, rho, mu) - loss) / h;
             let mut next = m - r / d;
             if !(next > lo && next < hi) {
                 next = 0.5 * (lo + hi);
