@@ -321,6 +321,27 @@ impl Jacobian {
         self.block_of[j].and_then(|(b, c)| Some((self.blocks[b], self.basis[b]?, c)))
     }
 
+    /// The finite-difference perturbation of column `j` at `y`: the unknowns it moves and by
+    /// how much (into `delta`), and the step `dz` the change of f is divided by. A block's
+    /// column moves both of its unknowns along its basis by `dz` = the step; any other column
+    /// moves its unknown by the representable `(y + step) − y`.
+    fn perturbation(&self, j: usize, y: &[f64], steps: &[f64], delta: &mut Vec<(usize, f64)>) -> f64 {
+        delta.clear();
+        match self.direction(j) {
+            Some((first, e, c)) => {
+                let dz = steps[j].max(1e-300);
+                delta.extend((0..2).map(|r| (first + r, dz * e[r][c])));
+                dz
+            }
+            None => {
+                let step = steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
+                let d = (y[j] + step) - y[j];
+                delta.push((j, d));
+                d
+            }
+        }
+    }
+
     fn mass_in_basis(&self, mass: &[f64], r: usize, j: usize) -> f64 {
         match self.direction(j) {
             Some((first, e, c)) if r == first || r == first + 1 => mass[r] * e[r - first][c],
@@ -536,8 +557,8 @@ impl Bdf {
 
     /// Restart after a kink of the solution (a sign change of the input of `|x|`, found at the
     /// end of the accepted step that holds it): the state and its Jacobian are continuous
-    /// across it, so the order-1
-    /// restart keeps the last step size and the Jacobian. The generic first-step estimate's
+    /// across it, so the order-1 restart keeps the last step size and the Jacobian. The
+    /// generic first-step estimate's
     /// explicit probe would see the stiff pressure modes and start 1e4 times too short
     /// (measured at a TVC gimbal reversal: 1.7e-6 s against 1e-2 s accepted after it).
     pub fn restart_at_kink(
@@ -702,19 +723,11 @@ impl Bdf {
                 let (r, j) = self.report_jacobian_difference(t, &element_wise, &steps);
                 // the truth for that entry: column j alone through whole evaluations
                 let mut yp = y.to_vec();
-                let dz = match self.jac.direction(j) {
-                    Some((first, e, c)) => {
-                        let dz = steps[j].max(1e-300);
-                        for q in 0..2 {
-                            yp[first + q] += dz * e[q][c];
-                        }
-                        dz
-                    }
-                    None => {
-                        yp[j] += steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
-                        yp[j] - y[j]
-                    }
-                };
+                let mut delta = Vec::with_capacity(2);
+                let dz = self.jac.perturbation(j, y, &steps, &mut delta);
+                for (q, d) in delta {
+                    yp[q] += d;
+                }
                 let (mut f0, mut f1) = (vec![0.0; n], vec![0.0; n]);
                 if system.rhs(t, y, &mut f0).is_ok() && system.rhs(t, &yp, &mut f1).is_ok() {
                     eprintln!("jacobian   single column: {:.6e}", (f1[r] - f0[r]) / dz);
@@ -740,21 +753,7 @@ impl Bdf {
         let mut df = Vec::new();
         let mut delta = Vec::with_capacity(2);
         for j in 0..self.n {
-            delta.clear();
-            let dz = match self.jac.direction(j) {
-                Some((first, e, c)) => {
-                    // a direction moving both unknowns of the block; dz = the step itself
-                    let dz = steps[j].max(1e-300);
-                    delta.extend((0..2).map(|r| (first + r, dz * e[r][c])));
-                    dz
-                }
-                None => {
-                    let step = steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
-                    let d = (y[j] + step) - y[j];
-                    delta.push((j, d));
-                    d
-                }
-            };
+            let dz = self.jac.perturbation(j, y, steps, &mut delta);
             system.column_difference(&delta, &mut df)?;
             let (a, b) = (self.jac.col_ptr[j], self.jac.col_ptr[j + 1]);
             self.jac.values[a..b].iter_mut().for_each(|v| *v = 0.0);
@@ -786,23 +785,13 @@ impl Bdf {
         let mut f1 = vec![0.0; n];
         let mut dy = vec![0.0; n];
         let mut row_col = vec![usize::MAX; n];
+        let mut delta = Vec::with_capacity(2);
         let colors = std::mem::take(&mut self.jac.colors);
         for group in &colors {
             for &j in group {
-                match self.jac.direction(j) {
-                    Some((first, e, c)) => {
-                        // a direction moving both unknowns of the block; dz = the step itself
-                        let dz = steps[j].max(1e-300);
-                        for r in 0..2 {
-                            yp[first + r] = y[first + r] + dz * e[r][c];
-                        }
-                        dy[j] = dz;
-                    }
-                    _ => {
-                        let step = steps[j].max(FD_MIN_ULPS * f64::EPSILON * y[j].abs()).max(1e-300);
-                        yp[j] = y[j] + step;
-                        dy[j] = yp[j] - y[j];
-                    }
+                dy[j] = self.jac.perturbation(j, y, steps, &mut delta);
+                for &(q, d) in &delta {
+                    yp[q] = y[q] + d;
                 }
                 for &r in &self.jac.rows[self.jac.col_ptr[j]..self.jac.col_ptr[j + 1]] {
                     row_col[r] = j;

@@ -945,13 +945,8 @@ impl System {
     fn node_states(&self, port: Port) -> Vec<usize> {
         match port {
             Port::Fluid(i) => {
-                let f = &self.fluid_nodes[i];
-                let k = match f.kind {
-                    FluidKind::Tank(_) | FluidKind::OpenTank { .. } | FluidKind::Junction => 2,
-                    FluidKind::Imposed { .. } => 1,
-                    FluidKind::Plenum { .. } => 0,
-                };
-                (f.first_state..f.first_state + k).collect()
+                let first = self.fluid_nodes[i].first_state;
+                (first..first + self.node_states_count(i)).collect()
             }
             Port::Thermal(j) => {
                 let t = &self.thermal_nodes[j];
@@ -1941,22 +1936,15 @@ impl System {
                     dpdt,
                 }
             }
-            FluidKind::Junction => {
-                let (p, tt) = (y[s], y[s + 1]);
-                FluidState {
-                    p,
-                    t: tt,
-                    h: props.enthalpy(p, tt),
-                    rho: props.density(p, tt),
-                    cp: props.specific_heat(p, tt),
-                    ..Default::default()
-                }
-            }
-            FluidKind::Plenum {
-                pressure,
-                temperature,
-            } => {
-                let (p, tt) = (signals[*pressure], signals[*temperature]);
+            FluidKind::Junction | FluidKind::Plenum { .. } => {
+                // p, T are a junction's unknowns, a plenum's signals
+                let (p, tt) = match &node.kind {
+                    FluidKind::Plenum {
+                        pressure,
+                        temperature,
+                    } => (signals[*pressure], signals[*temperature]),
+                    _ => (y[s], y[s + 1]),
+                };
                 FluidState {
                     p,
                     t: tt,
