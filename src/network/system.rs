@@ -1298,12 +1298,8 @@ impl System {
             fluid[i] = st;
         }
         drop(guesses);
-        for (j, node) in self.thermal_nodes.iter().enumerate() {
-            thermal[j] = match &node.kind {
-                ThermalKind::Diffusion(c) => c.temperature(y[node.first_state]),
-                ThermalKind::Arithmetic => y[node.first_state],
-                ThermalKind::Boundary { temperature } => signals[*temperature],
-            };
+        for j in 0..nt {
+            thermal[j] = self.thermal_temperature(j, y, signals);
         }
         // 4. all signals again, now with node properties (state-dependent ones get their value)
         for (k, s) in self.signals.iter().enumerate() {
@@ -1624,16 +1620,13 @@ impl System {
                 cs.touched_fluid.push(i);
             }
             Owner::Thermal(n) => {
-                let node = &self.thermal_nodes[n];
-                cs.thermal[n] = match &node.kind {
-                    ThermalKind::Diffusion(c) => c.temperature(cs.y[node.first_state]),
-                    _ => cs.y[node.first_state],
-                };
+                cs.thermal[n] = self.thermal_temperature(n, &cs.y, &cs.signals);
                 cs.touched_thermal.push(n);
             }
             _ => {}
         }
         // signals that depend on the column
+        // (in order: a signal reads only earlier ones, so its rates see every value they read)
         for &s in &plan.signals[j] {
             let first = self.signal_first_state[s];
             let ns = self.n_signal_states[s];
@@ -1647,10 +1640,6 @@ impl System {
                 },
             );
             cs.signals[s] = value;
-        }
-        for &s in &plan.signals[j] {
-            let first = self.signal_first_state[s];
-            let ns = self.n_signal_states[s];
             if ns == 0 {
                 continue;
             }
@@ -1722,6 +1711,16 @@ impl System {
             }
         }
         Ok(())
+    }
+
+    /// The temperature of thermal node `j` (K) from its unknown, or its boundary signal.
+    fn thermal_temperature(&self, j: usize, y: &[f64], signals: &[f64]) -> f64 {
+        let node = &self.thermal_nodes[j];
+        match &node.kind {
+            ThermalKind::Diffusion(c) => c.temperature(y[node.first_state]),
+            ThermalKind::Arithmetic => y[node.first_state],
+            ThermalKind::Boundary { temperature } => signals[*temperature],
+        }
     }
 
     /// Number of unknowns of fluid node `i` (2, 1 for an imposed-pressure lump, 0 for a plenum).
