@@ -44,6 +44,18 @@ enum Command {
     /// Run a parameter study of a circuit (grid, one-at-a-time or Monte Carlo) in parallel:
     /// one table of the chosen outputs and, one-at-a-time, tornado plots.
     Sweep(SweepArgs),
+    /// Generate the input CSV of a digging cycle (engine speed, swash, positions, port
+    /// pressures) from a cycle spec (PHYSICS.md 5.2; see examples/excavator/cycle.toml).
+    Cycle(CycleArgs),
+}
+
+#[derive(Args)]
+struct CycleArgs {
+    /// Cycle spec (TOML; see the `lumpkit::network::cycle` docs).
+    spec: PathBuf,
+    /// Output CSV (default: the spec's name with .csv).
+    #[arg(short, long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -448,6 +460,7 @@ fn main() {
         Command::Fit(a) => run_fit(*a),
         Command::Simulate(a) => run_simulate(a),
         Command::Sweep(a) => run_sweep(a),
+        Command::Cycle(a) => run_cycle(a),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -1091,6 +1104,19 @@ fn run_simulate(a: SimulateArgs) -> Result<()> {
             out.display()
         );
     }
+    Ok(())
+}
+
+fn run_cycle(a: CycleArgs) -> Result<()> {
+    let t = Instant::now();
+    let spec = lumpkit::network::cycle::CycleSpec::read(&a.spec)?;
+    let out = a.out.unwrap_or_else(|| a.spec.with_extension("csv"));
+    let (rows, cycles) = spec.write_csv(&out)?;
+    eprintln!(
+        "wrote {} ({rows} rows, {cycles} cycles, {:.1} s)",
+        out.display(),
+        t.elapsed().as_secs_f64()
+    );
     Ok(())
 }
 

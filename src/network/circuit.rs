@@ -14,7 +14,7 @@
 //!
 //! [[signal]]                      # inputs and controls (signal.rs)
 //! name = "speed"
-//! type = "table"                  # constant | table | csv | sine | gain | duty-cycle | pid | threshold
+//! type = "table"                  # constant | table | csv | sine | gain | sum | product | abs | max | min | rate | duty-cycle | pid | threshold
 //! time_s = [0, 10]
 //! values = [0, 300]
 //!
@@ -151,8 +151,11 @@ pub enum MetricKind {
 pub struct Metric {
     /// Name.
     pub name: String,
-    /// Output column.
+    /// Output column (or a pattern: `*.temperature_k` is every fluid lump).
     pub variable: String,
+    /// The columns it covers (the pattern expanded over the fluid lumps); a metric over several
+    /// takes the largest of their values (the smallest for `min`).
+    pub variables: Vec<String>,
     /// Kind.
     pub kind: MetricKind,
     /// Window (s).
@@ -358,6 +361,17 @@ impl<'a> Fields<'a> {
     fn req_source(&mut self, key: &str, dim: Dimension, names: &Names) -> Result<Source, CircuitError> {
         self.source(key, dim, names)?
             .ok_or_else(|| self.err(key, "missing (physical parameters have no default)"))
+    }
+
+    /// A required source that, when a number, must be > 0 (a signal is checked when run).
+    fn positive_source(&mut self, key: &str, dim: Dimension, names: &Names) -> Result<Source, CircuitError> {
+        let s = self.req_source(key, dim, names)?;
+        if let Source::Value(x) = s {
+            if !(x > 0.0) {
+                return Err(self.err(key, format!("must be > 0, got {x}")));
+            }
+        }
+        Ok(s)
     }
 
     /// One lump name or a list of them.
@@ -875,6 +889,7 @@ impl LumpFileExpansion<'_> {
                         a: Port::Thermal(node),
                         b: *to_port,
                         gr_m2: eps_f * tie.area_m2,
+                        area_scale: Source::Value(1.0),
                     }));
                 }
             }
@@ -919,7 +934,8 @@ impl LumpFileExpansion<'_> {
                             diameter_m: d,
                             length_m: l,
                             flow_area_m2: g("flow_area_m2").unwrap_or(std::f64::consts::PI * d * d / 4.0),
-                            wetted_area_m2: tie.area_m2,
+                            wetted_area_m2: Source::Value(tie.area_m2),
+                            natural_height_m: None,
                         }
                     }
                 };
@@ -1102,11 +1118,12 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
         names.nodes.insert(n, i);
     }
     let base = file.parent().unwrap_or(Path::new("."));
+    let csv_tables = read_csv_files(&signal_tables, file, base)?;
     for (i, t) in signal_tables.iter().enumerate() {
         let (n, ty) = name_type(t, "signal", i, file)?;
         unique(&n, &format!("signal '{n}'"))?;
         let mut f = Fields::new(file, format!("signal '{n}' ({ty})"), t);
-        let kind = read_signal(&mut f, &ty, &names, base)?;
+        let kind = read_signal(&mut f, &ty, &names, base, &csv_tables)?;
         f.finish()?;
         signals.push(Signal {
             name: n.clone(),
@@ -1526,11 +1543,11 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
         }
     }
     for m in &report.metrics {
-        if !cols.contains(&m.variable) {
+        if let Some(v) = m.variables.iter().find(|v| !cols.contains(v)) {
             return Err(CircuitError::Field {
                 file: file.into(),
                 place: format!("metric '{}'.variable", m.name),
-                message: format!("no output '{}'", m.variable),
+                message: format!("no output '{v}'"),
             });
         }
     }
@@ -1595,7 +1612,7 @@ fn read_report(
     }
     let notes = f.string("notes")?.unwrap_or_default();
     f.finish()?;
-    let fluid_lumps = fluid_nodes
+    let fluid_lumps: Vec<String> = fluid_nodes
         .iter()
         .filter(|n| !matches!(n.kind, FluidKind::Plenum { .. }))
         .map(|n| n.name.clone())
@@ -1609,6 +1626,23 @@ fn read_report(
             .unwrap_or(format!("metric{i}"));
         let mut f = Fields::new(file, format!("metric '{name}'"), t);
         let variable = f.req_string("variable")?;
+        // a `*` pattern selects columns of the fluid lumps: `*.temperature_k` is every lump
+        let variables: Vec<String> = if variable.contains('*') {
+            let (lump_pat, field) = variable
+                .rsplit_once('.')
+                .unwrap_or((variable.as_str(), "temperature_k"));
+            let v: Vec<String> = fluid_lumps
+                .iter()
+                .filter(|l| glob_match(lump_pat, l))
+                .map(|l| format!("{l}.{field}"))
+                .collect();
+            if v.is_empty() {
+                return Err(f.err("variable", format!("'{variable}' matches no fluid lump")));
+            }
+            v
+        } else {
+            vec![variable.clone()]
+        };
         let kind = match f.req_string("kind")?.as_str() {
             "max" => MetricKind::Max,
             "min" => MetricKind::Min,
@@ -1639,6 +1673,7 @@ fn read_report(
         metrics.push(Metric {
             name,
             variable,
+            variables,
             kind,
             from_s,
             to_s,
@@ -1697,7 +1732,97 @@ fn measure(f: &mut Fields, names: &Names) -> Result<Measure, CircuitError> {
     Err(f.err("measure", format!("'{s}' names nothing measurable")))
 }
 
-fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<SignalKind, CircuitError> {
+/// The CSV files of a circuit's `csv` signals, keyed by (path, time column).
+type CsvTables = HashMap<(PathBuf, String), crate::fit::csv::Table>;
+
+/// Parse each CSV file the `csv` signals read once, with every column they read (a 100 Hz
+/// cycle file has 30 columns and 270,000 rows). A signal with `generator = "spec.toml"` names
+/// the cycle spec its file comes from ([`super::cycle`]): the file is generated first when it is
+/// missing or older than the spec.
+fn read_csv_files(
+    signal_tables: &[&toml::Table],
+    file: &Path,
+    base: &Path,
+) -> Result<CsvTables, CircuitError> {
+    let mut wanted: Vec<((PathBuf, String), Vec<String>)> = Vec::new();
+    for (i, t) in signal_tables.iter().enumerate() {
+        if t.get("type").and_then(|v| v.as_str()) != Some("csv") {
+            continue;
+        }
+        let get = |k: &str| t.get(k).and_then(|v| v.as_str()).map(str::to_string);
+        let (Some(rel), Some(tcol), Some(vcol)) = (get("file"), get("time_column"), get("value_column"))
+        else {
+            continue; // read_signal names the missing field
+        };
+        let path = base.join(&rel);
+        if let Some(spec) = get("generator") {
+            let spec_path = base.join(&spec);
+            let place = format!("signal[{i}].generator");
+            let stale = match (std::fs::metadata(&path), std::fs::metadata(&spec_path)) {
+                (Err(_), _) => true,
+                (Ok(out), Ok(sp)) => match (out.modified(), sp.modified()) {
+                    (Ok(o), Ok(s)) => o < s,
+                    _ => false,
+                },
+                (Ok(_), Err(e)) => {
+                    return Err(CircuitError::Field {
+                        file: file.into(),
+                        place,
+                        message: format!("{}: {e}", spec_path.display()),
+                    })
+                }
+            };
+            let stale = stale || !super::cycle::current_format(&path);
+            if stale {
+                let field = |message: String| CircuitError::Field {
+                    file: file.into(),
+                    place: place.clone(),
+                    message,
+                };
+                let cycle = super::cycle::CycleSpec::read(&spec_path).map_err(|e| field(e.to_string()))?;
+                let (rows, cycles) = cycle.write_csv(&path).map_err(|e| field(e.to_string()))?;
+                eprintln!(
+                    "generated {} from {} ({rows} rows, {cycles} cycles)",
+                    path.display(),
+                    spec_path.display()
+                );
+            }
+        }
+        let key = (path, tcol);
+        match wanted.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, cols)) => {
+                if !cols.contains(&vcol) {
+                    cols.push(vcol)
+                }
+            }
+            None => wanted.push((key, vec![vcol])),
+        }
+    }
+    let mut out = HashMap::new();
+    for ((path, tcol), cols) in wanted {
+        let dims = all_dimensions();
+        let mut req = vec![crate::fit::csv::Request::time(&tcol)];
+        req.extend(
+            cols.iter()
+                .map(|c| crate::fit::csv::Request::new(c, "input", &dims)),
+        );
+        let table = crate::fit::csv::read(&path, &req).map_err(|e| CircuitError::Field {
+            file: file.into(),
+            place: format!("signals reading {}", path.display()),
+            message: e.to_string(),
+        })?;
+        out.insert((path, tcol), table);
+    }
+    Ok(out)
+}
+
+fn read_signal(
+    f: &mut Fields,
+    ty: &str,
+    names: &Names,
+    base: &Path,
+    csv_tables: &CsvTables,
+) -> Result<SignalKind, CircuitError> {
     Ok(match ty {
         "constant" => SignalKind::Constant(f.req("value", Dimension::NONE)?),
         "table" => {
@@ -1723,18 +1848,17 @@ fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<S
             let path = base.join(&rel);
             let tcol = f.req_string("time_column")?;
             let vcol = f.req_string("value_column")?;
-            let table = crate::fit::csv::read(
-                &path,
-                &[
-                    crate::fit::csv::Request::time(&tcol),
-                    crate::fit::csv::Request::new(&vcol, "input", &all_dimensions()),
-                ],
-            )
-            .map_err(|e| f.err("file", e.to_string()))?;
+            let _generator = f.string("generator")?; // used by read_csv_files
+            let table = csv_tables
+                .get(&(path.clone(), tcol.clone()))
+                .ok_or_else(|| f.err("file", format!("{} was not read", path.display())))?;
+            let values = table
+                .column(&vcol)
+                .ok_or_else(|| f.err("value_column", format!("no column '{vcol}' in {}", path.display())))?;
             let interpolation = interpolation(f)?;
             SignalKind::Table {
                 time_s: table.columns[0].values.clone(),
-                values: table.columns[1].values.clone(),
+                values: values.values.clone(),
                 interpolation,
                 period_s: f.opt("period_s", Dimension::TIME)?,
             }
@@ -1752,7 +1876,7 @@ fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<S
             gain: f.req("gain", Dimension::NONE)?,
             offset: f.opt("offset", Dimension::NONE)?.unwrap_or(0.0),
         },
-        "sum" | "product" => {
+        "sum" | "product" | "max" | "min" => {
             let list = match f.raw("inputs") {
                 Some(toml::Value::Array(a)) if !a.is_empty() => a.clone(),
                 _ => return Err(f.err("inputs", "missing: a non-empty list of signal names")),
@@ -1768,6 +1892,10 @@ fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<S
             }
             if ty == "product" {
                 SignalKind::Product { inputs }
+            } else if ty == "max" {
+                SignalKind::Max { inputs }
+            } else if ty == "min" {
+                SignalKind::Min { inputs }
             } else {
                 let gains = match f.raw("gains") {
                     None => vec![1.0; inputs.len()],
@@ -1787,6 +1915,9 @@ fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<S
             }
         }
         "abs" => SignalKind::Abs {
+            input: f.signal("input", names)?,
+        },
+        "rate" => SignalKind::Rate {
             input: f.signal("input", names)?,
         },
         "duty-cycle" => {
@@ -1854,7 +1985,7 @@ fn read_signal(f: &mut Fields, ty: &str, names: &Names, base: &Path) -> Result<S
         other => {
             return Err(f.err(
                 "type",
-                format!("unknown signal type '{other}' (known: constant, table, csv, sine, gain, sum, product, abs, duty-cycle, pid, threshold)"),
+                format!("unknown signal type '{other}' (known: constant, table, csv, sine, gain, sum, product, abs, max, min, rate, duty-cycle, pid, threshold)"),
             ))
         }
     })
@@ -1879,7 +2010,11 @@ fn interpolation(f: &mut Fields) -> Result<Interpolation, CircuitError> {
     match f.string("interpolation")?.as_deref() {
         None | Some("linear") => Ok(Interpolation::Linear),
         Some("step") => Ok(Interpolation::Step),
-        Some(o) => Err(f.err("interpolation", format!("'{o}': expected 'linear' or 'step'"))),
+        Some("cubic") => Ok(Interpolation::Cubic),
+        Some(o) => Err(f.err(
+            "interpolation",
+            format!("'{o}': expected 'linear', 'step' or 'cubic'"),
+        )),
     }
 }
 
@@ -1942,16 +2077,19 @@ fn read_component(
         "radiation" => {
             let a = f.port("a", names)?;
             let b = f.port("b", names)?;
-            let gr = match f.opt("gr_m2", Dimension::AREA)? {
-                Some(g) => g,
+            let (gr, area_scale) = match f.opt("gr_m2", Dimension::AREA)? {
+                Some(g) => (g, Source::Value(1.0)),
                 None => {
                     let eps = f.positive("emissivity", Dimension::NONE)?;
                     if eps > 1.0 {
                         return Err(f.err("emissivity", format!("must be <= 1, got {eps}")));
                     }
-                    let area = f.positive("area_m2", Dimension::AREA)?;
                     let vf = f.opt("view_factor", Dimension::NONE)?.unwrap_or(1.0);
-                    eps * area * vf
+                    // a moving area (a signal) scales ε F at run time
+                    match f.positive_source("area_m2", Dimension::AREA, names)? {
+                        Source::Value(area) => (eps * area * vf, Source::Value(1.0)),
+                        sig => (eps * vf, sig),
+                    }
                 }
             };
             if !(gr >= 0.0) {
@@ -1962,12 +2100,13 @@ fn read_component(
                 a,
                 b,
                 gr_m2: gr,
+                area_scale,
             })
         }
         "convection" => {
             let surface = f.port("surface", names)?;
             let air = f.port("air", names)?;
-            let area = f.positive("area_m2", Dimension::AREA)?;
+            let area = f.positive_source("area_m2", Dimension::AREA, names)?;
             let law = if f.has("h_w_per_m2_k") {
                 ConvectionLaw::Fixed(f.req_source(
                     "h_w_per_m2_k",
@@ -2023,7 +2162,8 @@ fn read_component(
                     flow_area_m2: f
                         .opt("flow_area_m2", Dimension::AREA)?
                         .unwrap_or(std::f64::consts::PI * d * d / 4.0),
-                    wetted_area_m2: f.positive("wetted_area_m2", Dimension::AREA)?,
+                    wetted_area_m2: f.positive_source("wetted_area_m2", Dimension::AREA, names)?,
+                    natural_height_m: f.opt("natural_convection_height_m", Dimension::LENGTH)?,
                 }
             };
             Box::new(Tie {
@@ -2123,7 +2263,7 @@ fn read_component(
                 name: n,
                 a,
                 b,
-                crack_pa: f.positive("crack_pressure_pa", Dimension::PRESSURE)?,
+                crack_pa: f.positive_source("crack_pressure_pa", Dimension::PRESSURE, names)?,
                 gain_m3_per_s_pa: f.positive("flow_gain_m3_per_s_pa", Dimension::NONE)?,
                 smoothing_pa: f.opt("smoothing_pa", Dimension::PRESSURE)?.unwrap_or(1e3),
                 leakage_m3_per_s_pa: f.non_negative("leakage_m3_per_s_pa", Dimension::NONE, Some(1e-13))?,
@@ -2133,6 +2273,14 @@ fn read_component(
             let inlet = f.lump("inlet", names)?;
             let outlet = f.lump("outlet", names)?;
             let case = f.opt_lump("case", names)?;
+            let body = f.opt_lump("body", names)?;
+            let replenish = f.opt_lump("replenish", names)?;
+            if body.is_some() && case.is_none() {
+                return Err(f.err(
+                    "case",
+                    "a pump with a body (closed-circuit CV I) needs a case lump for its leakage",
+                ));
+            }
             let vd = f.positive("displacement_m3_per_rev", Dimension::VOLUME)?;
             let speed = f.req_source("speed_rad_per_s", Dimension::FREQUENCY, names)?;
             let x = f
@@ -2253,6 +2401,8 @@ fn read_component(
                 inlet,
                 outlet,
                 case,
+                body,
+                replenish,
                 displacement_m3_per_rev: vd,
                 speed_rad_per_s: speed,
                 displacement_fraction: x,

@@ -23,6 +23,7 @@
 pub mod bdf;
 pub mod circuit;
 pub mod components;
+pub mod cycle;
 pub mod fluid;
 pub mod output;
 pub mod port;

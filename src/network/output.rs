@@ -27,7 +27,20 @@ pub fn variable_summary(r: &RunResult) -> serde_json::Map<String, Value> {
 
 /// The value of a metric over its window of the output rows (NaN if the window holds none).
 pub fn metric_value(m: &Metric, r: &RunResult) -> f64 {
-    let Some(k) = r.column(&m.variable) else {
+    let vals: Vec<f64> = m.variables.iter().map(|v| column_metric(m, r, v)).collect();
+    if vals.is_empty() || vals.iter().any(|v| v.is_nan()) {
+        return f64::NAN;
+    }
+    let vals = vals.into_iter();
+    if m.kind == MetricKind::Min {
+        vals.fold(f64::INFINITY, f64::min)
+    } else {
+        vals.fold(f64::NEG_INFINITY, f64::max)
+    }
+}
+
+fn column_metric(m: &Metric, r: &RunResult, variable: &str) -> f64 {
+    let Some(k) = r.column(variable) else {
         return f64::NAN;
     };
     let pts: Vec<(f64, f64)> = r

@@ -374,6 +374,7 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<(), SimError
                 signals: &values,
                 fluid: &snap.fluid,
                 thermal: &snap.thermal,
+                all: &[], // breakpoint and initial updates read no rates
             };
             sys.signals[k].at_breakpoint(t, &ctx);
         }
@@ -384,6 +385,7 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<(), SimError
                 signals: &values,
                 fluid: &snap.fluid,
                 thermal: &snap.thermal,
+                all: &sys.signals,
             };
             values[k] = sys.signals[k].value(t, &y[first..first + ns], &ctx);
         }
@@ -404,6 +406,7 @@ fn event_values(sys: &System, t: f64, y: &[f64]) -> Result<Vec<Option<f64>>, Sim
         signals: &snap.signals,
         fluid: &snap.fluid,
         thermal: &snap.thermal,
+        all: &sys.signals,
     };
     Ok(sys.signals.iter().map(|s| s.event_function(&ctx)).collect())
 }
@@ -443,6 +446,7 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                 signals: &values,
                 fluid: &snap.fluid,
                 thermal: &snap.thermal,
+                all: &[], // breakpoint and initial updates read no rates
             };
             sys.signals[k].initialise(t0, &ctx);
             let first = sys.signal_first_state[k];
@@ -667,6 +671,7 @@ fn locate(sys: &System, bdf: &Bdf, k: usize, t0: f64, t1: f64, buf: &mut [f64]) 
             signals: &snap.signals,
             fluid: &snap.fluid,
             thermal: &snap.thermal,
+            all: &sys.signals,
         };
         Ok(sys.signals[k].event_function(&ctx).unwrap_or(0.0))
     };

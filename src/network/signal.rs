@@ -3,12 +3,14 @@
 //! | kind | value | discontinuities |
 //! |---|---|---|
 //! | `constant` | c | – |
-//! | `table` | piecewise-linear (or `step`) in time, optionally periodic; CSV time series too | step tables: a breakpoint at every jump; linear tables: none (the integrator steps across samples, PHYSICS.md 1.6) |
+//! | `table` | piecewise-linear (or `step`, or `cubic`: monotone C¹ PCHIP) in time, optionally periodic; CSV time series too | step tables: a breakpoint at every jump; linear and cubic tables: none (the integrator steps across samples, PHYSICS.md 1.6; a cubic trace has a continuous slope, so the integrator's error test and the energy quadratures see no kinks) |
 //! | `sine` | `offset + amplitude sin(2π (t − start)/period + phase)` inside `[start, stop)` | at start and stop |
 //! | `gain` | `gain · input + offset` | – |
 //! | `sum` | `Σ gains_i · inputs_i + offset` | – |
 //! | `product` | `Π inputs_i` | – |
 //! | `abs` | `|input|` | a kink at every zero of the input |
+//! | `max`, `min` | the largest / smallest input | kinks where inputs cross (stepped across, not located) |
+//! | `rate` | `d input/dt`: the slope of a table (a measured trace: its interpolant's slope), sine, or of gains, sums, products, max/min of them | a jump at every sample of a linear table (stepped across, PHYSICS.md 1.6) |
 //! | `duty-cycle` | 1 while `(t − start − lag) mod P ∈ [0, d P)`, else 0; `d` is sampled from its source at the start of each of its periods and held (PHYSICS.md 6.5, V19) | breakpoints at every switch |
 //! | `pid` | `clamp(bias + k_p (e + I/T_i))`, `e = setpoint − measured`; continuous (`dI/dt = e + (u − u_raw)/k_p`: back-calculation anti-windup with tracking time T_i, smooth at the limits) or sampled every `sample_period_s` (conditional integration: `I` is not updated while the output is clamped and `e` would drive it further) | sampled: a breakpoint at every sample |
 //! | `threshold` | 1 once `measured` rises above `on_above`, 0 once it falls below `off_below` (hysteresis) | state events, located on the dense output |
@@ -54,6 +56,11 @@ pub enum Interpolation {
     Linear,
     /// The value of the last sample at or before t.
     Step,
+    /// Monotone piecewise-cubic Hermite (PCHIP, Fritsch–Carlson with the Fritsch–Butland
+    /// slopes): C¹, so the slope of a measured trace (an imposed pressure's dp/dt, a piston
+    /// speed) is continuous and the integrator steps across samples without error-test
+    /// failures; no overshoot where the trace is monotone.
+    Cubic,
 }
 
 /// A signal's definition and discrete state.
@@ -112,6 +119,21 @@ pub enum SignalKind {
     },
     /// `|input|` (the net supply-to-return flow of a double-acting cylinder).
     Abs {
+        /// Input signal.
+        input: usize,
+    },
+    /// The largest input (the high-side port pressure of an over-centre pump).
+    Max {
+        /// Input signals.
+        inputs: Vec<usize>,
+    },
+    /// The smallest input.
+    Min {
+        /// Input signals.
+        inputs: Vec<usize>,
+    },
+    /// `d input/dt` (a piston speed from a measured position trace).
+    Rate {
         /// Input signal.
         input: usize,
     },
@@ -185,6 +207,8 @@ pub struct Signal {
 pub struct SignalContext<'a> {
     /// Values of the signals (earlier ones already updated).
     pub signals: &'a [f64],
+    /// The signal definitions (for `rate`, which needs its input's slope).
+    pub all: &'a [Signal],
     /// Fluid node states.
     pub fluid: &'a [FluidState],
     /// Thermal temperatures.
@@ -256,8 +280,13 @@ impl Signal {
             }
         };
         match &self.kind {
-            SignalKind::Gain { input, .. } | SignalKind::Abs { input } => return vec![*input],
-            SignalKind::Sum { inputs, .. } | SignalKind::Product { inputs } => return inputs.clone(),
+            SignalKind::Gain { input, .. } | SignalKind::Abs { input } | SignalKind::Rate { input } => {
+                return vec![*input]
+            }
+            SignalKind::Sum { inputs, .. }
+            | SignalKind::Product { inputs }
+            | SignalKind::Max { inputs }
+            | SignalKind::Min { inputs } => return inputs.clone(),
             SignalKind::DutyCycle { duty, .. } => src(duty),
             SignalKind::Pid {
                 setpoint, measured, ..
@@ -337,6 +366,18 @@ impl Signal {
             }
             SignalKind::Product { inputs } => inputs.iter().map(|&k| ctx.signals[k]).product(),
             SignalKind::Abs { input } => ctx.signals[*input].abs(),
+            SignalKind::Max { inputs } => inputs
+                .iter()
+                .map(|&k| ctx.signals[k])
+                .fold(f64::NEG_INFINITY, f64::max),
+            SignalKind::Min { inputs } => inputs
+                .iter()
+                .map(|&k| ctx.signals[k])
+                .fold(f64::INFINITY, f64::min),
+            SignalKind::Rate { input } => ctx
+                .all
+                .get(*input)
+                .map_or(0.0, |s| s.continuous_slope(t, ctx.all)),
             SignalKind::DutyCycle { on, .. } => f64::from(u8::from(*on)),
             SignalKind::Pid {
                 measured,
@@ -386,7 +427,95 @@ impl Signal {
                 Some(s) => gain * s.slope(t, all),
                 None => 0.0,
             },
+            SignalKind::Sum { inputs, gains, .. } => inputs
+                .iter()
+                .zip(gains)
+                .map(|(&k, g)| all.get(k).map_or(0.0, |s| g * s.slope(t, all)))
+                .sum(),
+            SignalKind::Product { inputs } => {
+                // product rule over time-only inputs (the values of a time-only signal are
+                // recomputed here from its kind)
+                let vals: Vec<f64> = inputs
+                    .iter()
+                    .map(|&k| all.get(k).map_or(0.0, |s| s.time_value(t, all)))
+                    .collect();
+                let mut total = 0.0;
+                for (i, &k) in inputs.iter().enumerate() {
+                    let d = all.get(k).map_or(0.0, |s| s.slope(t, all));
+                    let others: f64 = vals
+                        .iter()
+                        .enumerate()
+                        .filter(|(j, _)| *j != i)
+                        .map(|(_, v)| v)
+                        .product();
+                    total += d * others;
+                }
+                total
+            }
+            SignalKind::Max { inputs } | SignalKind::Min { inputs } => {
+                let pick_max = matches!(self.kind, SignalKind::Max { .. });
+                let mut best: Option<(f64, usize)> = None;
+                for &k in inputs {
+                    let v = all.get(k).map_or(0.0, |s| s.time_value(t, all));
+                    let better = match best {
+                        None => true,
+                        Some((b, _)) => (pick_max && v > b) || (!pick_max && v < b),
+                    };
+                    if better {
+                        best = Some((v, k));
+                    }
+                }
+                best.and_then(|(_, k)| all.get(k))
+                    .map_or(0.0, |s| s.slope(t, all))
+            }
             _ => 0.0,
+        }
+    }
+
+    /// Value at `t` of a signal that depends on time only (tables, sines, constants and gains,
+    /// sums, products, max/min and rates of them); 0 for state-dependent kinds. Used for the
+    /// slopes of products and max/min, which need their inputs' values.
+    pub fn time_value(&self, t: f64, all: &[Signal]) -> f64 {
+        let v = |k: usize| all.get(k).map_or(0.0, |s| s.time_value(t, all));
+        match &self.kind {
+            SignalKind::Constant(_) | SignalKind::Table { .. } | SignalKind::Sine { .. } => {
+                let ctx = SignalContext {
+                    signals: &[],
+                    fluid: &[],
+                    thermal: &[],
+                    all,
+                };
+                self.value(t, &[], &ctx)
+            }
+            SignalKind::Gain { input, gain, offset } => gain * v(*input) + offset,
+            SignalKind::Sum {
+                inputs,
+                gains,
+                offset,
+            } => offset + inputs.iter().zip(gains).map(|(&k, g)| g * v(k)).sum::<f64>(),
+            SignalKind::Product { inputs } => inputs.iter().map(|&k| v(k)).product(),
+            SignalKind::Abs { input } => v(*input).abs(),
+            SignalKind::Max { inputs } => inputs.iter().map(|&k| v(k)).fold(f64::NEG_INFINITY, f64::max),
+            SignalKind::Min { inputs } => inputs.iter().map(|&k| v(k)).fold(f64::INFINITY, f64::min),
+            SignalKind::Rate { input } => all.get(*input).map_or(0.0, |s| s.continuous_slope(t, all)),
+            _ => 0.0,
+        }
+    }
+
+    /// The rate a `rate` signal reports: for a linear table, the central-difference slopes at
+    /// the samples, interpolated linearly (continuous, exact for a quadratic trace). The
+    /// interpolant's own slope jumps at every sample of a measured trace, and a piston speed
+    /// that jumps makes every algebraic node it reaches (a wall surface, a passage wall) jump
+    /// with it, which the integrator cannot step across. Other kinds: [`Signal::slope`].
+    pub fn continuous_slope(&self, t: f64, all: &[Signal]) -> f64 {
+        match &self.kind {
+            SignalKind::Table {
+                time_s,
+                values,
+                interpolation: Interpolation::Linear,
+                period_s: None,
+            } if time_s.len() >= 2 => central_slope(time_s, values, t),
+            _ => self.slope(t, all),
         }
     }
 
@@ -588,6 +717,60 @@ impl Signal {
     }
 }
 
+/// PCHIP on interval i (time[i] ≤ t < time[i+1]): value and slope.
+fn pchip(time: &[f64], values: &[f64], i: usize, t: f64) -> (f64, f64) {
+    let n = time.len();
+    let secant = |k: usize| (values[k + 1] - values[k]) / (time[k + 1] - time[k]);
+    // Fritsch–Butland weighted harmonic mean of the neighbouring secants; 0 at a local extremum;
+    // one-sided (the secant) at the ends
+    let node_slope = |k: usize| -> f64 {
+        if k == 0 {
+            return secant(0);
+        }
+        if k == n - 1 {
+            return secant(n - 2);
+        }
+        let (d0, d1) = (secant(k - 1), secant(k));
+        if d0 * d1 <= 0.0 {
+            return 0.0;
+        }
+        let (h0, h1) = (time[k] - time[k - 1], time[k + 1] - time[k]);
+        let (w1, w2) = (2.0 * h1 + h0, h1 + 2.0 * h0);
+        (w1 + w2) / (w1 / d0 + w2 / d1)
+    };
+    let h = time[i + 1] - time[i];
+    let u = (t - time[i]) / h;
+    let (y0, y1) = (values[i], values[i + 1]);
+    let (m0, m1) = (node_slope(i) * h, node_slope(i + 1) * h);
+    let (u2, u3) = (u * u, u * u * u);
+    let v = (2.0 * u3 - 3.0 * u2 + 1.0) * y0
+        + (u3 - 2.0 * u2 + u) * m0
+        + (-2.0 * u3 + 3.0 * u2) * y1
+        + (u3 - u2) * m1;
+    let d = ((6.0 * u2 - 6.0 * u) * y0
+        + (3.0 * u2 - 4.0 * u + 1.0) * m0
+        + (-6.0 * u2 + 6.0 * u) * y1
+        + (3.0 * u2 - 2.0 * u) * m1)
+        / h;
+    (v, d)
+}
+
+/// The central-difference slope of a table at its samples (one-sided at the ends), linearly
+/// interpolated in t; 0 outside the table (the table holds its end values there).
+pub fn central_slope(time: &[f64], values: &[f64], t: f64) -> f64 {
+    let n = time.len();
+    if n < 2 || t <= time[0] || t >= time[n - 1] {
+        return 0.0;
+    }
+    let at = |i: usize| {
+        let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+        (values[b] - values[a]) / (time[b] - time[a])
+    };
+    let i = time.partition_point(|&x| x <= t).saturating_sub(1).min(n - 2);
+    let u = (t - time[i]) / (time[i + 1] - time[i]);
+    (1.0 - u) * at(i) + u * at(i + 1)
+}
+
 /// Value and slope of a table at `t`.
 pub fn table_value(
     time: &[f64],
@@ -620,6 +803,7 @@ pub fn table_value(
     }
     match interp {
         Interpolation::Step => (values[i], 0.0),
+        Interpolation::Cubic => pchip(time, values, i, t),
         Interpolation::Linear => {
             let s = (values[i + 1] - values[i]) / (time[i + 1] - time[i]);
             (values[i] + s * (t - time[i]), s)

@@ -1281,6 +1281,7 @@ impl System {
                         signals,
                         fluid,
                         thermal,
+                        all: &self.signals,
                     },
                 );
             }
@@ -1312,6 +1313,7 @@ impl System {
                     signals,
                     fluid,
                     thermal,
+                    all: &self.signals,
                 },
             );
         }
@@ -1368,6 +1370,7 @@ impl System {
                         signals,
                         fluid,
                         thermal,
+                        all: &self.signals,
                     },
                     &mut f[first..first + ns],
                 );
@@ -1637,6 +1640,7 @@ impl System {
                     signals: &cs.signals,
                     fluid: &cs.fluid,
                     thermal: &cs.thermal,
+                    all: &self.signals,
                 },
             );
             cs.signals[s] = value;
@@ -1652,6 +1656,7 @@ impl System {
                     signals: &cs.signals,
                     fluid: &cs.fluid,
                     thermal: &cs.thermal,
+                    all: &self.signals,
                 },
                 &mut cs.rates,
             );

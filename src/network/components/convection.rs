@@ -126,8 +126,8 @@ pub struct Convection {
     pub surface: Port,
     /// The air.
     pub air: Port,
-    /// Area (m²).
-    pub area_m2: f64,
+    /// Area (m²), fixed or a signal (a moving chamber's outer surface).
+    pub area_m2: Source,
     /// h law.
     pub law: ConvectionLaw,
 }
@@ -141,8 +141,8 @@ impl Component for Convection {
     }
     fn signals(&self) -> Vec<usize> {
         match self.law {
-            ConvectionLaw::Fixed(s) => super::signal_list(&[s]),
-            ConvectionLaw::Free(_) => Vec::new(),
+            ConvectionLaw::Fixed(s) => super::signal_list(&[s, self.area_m2]),
+            ConvectionLaw::Free(_) => super::signal_list(&[self.area_m2]),
         }
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
@@ -154,7 +154,7 @@ impl Component for Convection {
             ConvectionLaw::Free(s) => free_convection_h(s, ts, ta),
             ConvectionLaw::Fixed(s) => super::value(s, ctx.signals),
         };
-        let q = h * self.area_m2 * (ts - ta);
+        let q = h * super::value(self.area_m2, ctx.signals) * (ts - ta);
         ctx.heat(self.surface, self.air, q);
         ctx.output(&[q, h]);
         Ok(())

@@ -20,12 +20,30 @@
 //! Leakage Q_s: Wilson laminar + speed terms `C_s (V_d/2π) Δp/μ + C_st (V_d/2π) |ω|`
 //! (PHYSICS.md 4.1.1), the case-drain power law `Q_ref (T/T_ref)^n (1 + k_Q Q_d/Q_d,max)` of [T]
 //! (T of CV I, absolute), or a volumetric efficiency `Q_s = (1 − η_v) |Q_geo|`.
-//! Torque loss: Wilson `C_v μ |ω| V_d/2π + C_f |Δp| V_d/2π + M_c`, or a hydro-mechanical
+//! Torque loss: Wilson `C_v μ |ω| |x| V_d/2π + C_f |Δp| |x| V_d/2π + M_c` (the swept displacement
+//! of the stroke; PHYSICS.md 4.1.1 at full stroke), or a hydro-mechanical
 //! efficiency (`M_loss = |M_ideal| (1/η − 1)` pumping, `|M_ideal| (1 − η)` motoring).
 //! Without a case port the leakage returns to the inlet. The power law may scale with the
 //! pressure across the clearances, `(p_high − p_case)/Δp_ref` (`case_drain_reference_pressure_pa`),
 //! so that a stopped pump does not drain; a pressure compensator scales the stroke x by a
 //! smoothstep from 1 at `p_c` to 0 at `p_c + band` (the TPA pump of [T] holds 3250 psi).
+//!
+//! **Over-centre units in a closed circuit** (the displacement-controlled pumps and the slew
+//! motor of [E], PHYSICS.md 4.1, 4.3, 5.1): with a `body` lump, CV I sits between the two port
+//! lumps instead of being the outlet. The flow enters the body from the suction port (the inlet
+//! for Q_geo > 0, the outlet for Q_geo < 0) and leaves it to the delivery port less the leakage,
+//! which goes from the body to the case; shaft power and loss heat go to the body:
+//!
+//! ```text
+//! ṁ(inlet → body) = ρ_I (Q_geo + s⁻ Q_s),   ṁ(body → outlet) = ρ_I (Q_geo − s⁺ Q_s),   ṁ(body → case) = ρ_I Q_s
+//! s± = (1 ± Q_geo/√(Q_geo² + ε²))/2,  ε = 1 % of |V_d ω|/2π     (smooth suction/delivery switch)
+//! ```
+//!
+//! so the body's mass balance closes exactly (volumes measured at CV I's density). Δp stays
+//! the port difference p_outlet − p_inlet. `replenish` names the lump (the low-pressure line of
+//! [E]) from which the leakage is made up into the suction port, `ṁ = ρ Q_s` split by s± (the
+//! leakage term of the make-up flow, [E Eq 25]); the area-difference term of a single-rod
+//! cylinder is a separate set flow.
 
 use crate::network::bdf::EvalError;
 use crate::network::port::Port;
@@ -92,6 +110,23 @@ pub enum CaseHeat {
     ShareOfTotal(f64),
 }
 
+impl CaseHeat {
+    /// The fraction f of the mechanical loss `l_m` (W) that goes to the case, given the leakage
+    /// throttling loss `l_v` (W).
+    pub fn fraction(&self, l_v: f64, l_m: f64) -> f64 {
+        match *self {
+            CaseHeat::Fraction(f) => f,
+            CaseHeat::ShareOfTotal(s) => {
+                if l_m > 0.0 {
+                    ((s * (l_v + l_m) - l_v) / l_m).clamp(0.0, 1.0)
+                } else {
+                    0.0
+                }
+            }
+        }
+    }
+}
+
 /// Pressure compensator of a variable pump: full stroke below `p_c`, none at `p_c + band`
 /// (a smoothstep between), so the pump delivers what the circuit takes at about `p_c`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -113,6 +148,10 @@ pub struct Pump {
     pub outlet: usize,
     /// Case lump (CV II).
     pub case: Option<usize>,
+    /// CV I between the ports (closed-circuit over-centre units); `None`: the outlet is CV I.
+    pub body: Option<usize>,
+    /// Lump the leakage is made up from, into the suction port.
+    pub replenish: Option<usize>,
     /// V_d (m³/rev).
     pub displacement_m3_per_rev: f64,
     /// ω (rad/s).
@@ -135,8 +174,8 @@ impl Component for Pump {
     }
     fn ports(&self) -> Vec<Port> {
         let mut p = vec![Port::Fluid(self.inlet), Port::Fluid(self.outlet)];
-        if let Some(c) = self.case {
-            p.push(Port::Fluid(c));
+        for l in [self.case, self.body, self.replenish].into_iter().flatten() {
+            p.push(Port::Fluid(l));
         }
         p
     }
@@ -151,15 +190,17 @@ impl Component for Pump {
         let mut x = super::value(self.displacement_fraction, ctx.signals);
         let vd = self.displacement_m3_per_rev / (2.0 * PI);
         let (inl, out) = (ctx.fluid[self.inlet], ctx.fluid[self.outlet]);
+        // CV I: the body of a closed-circuit unit, else the outlet
+        let cv1 = ctx.fluid[self.body.unwrap_or(self.outlet)];
         if let Some(c) = self.compensator {
-            let u = ((c.pressure_pa + c.band_pa - out.p) / c.band_pa).clamp(0.0, 1.0);
+            let u = ((c.pressure_pa + c.band_pa - cv1.p) / c.band_pa).clamp(0.0, 1.0);
             x *= u * u * (3.0 - 2.0 * u);
         }
         let q_geo = x * vd * w;
         let rho_up = if q_geo >= 0.0 { inl.rho } else { out.rho };
         let dp = out.p - inl.p;
         let mu = || {
-            ctx.props.viscosity(out.p, out.t).ok_or_else(|| EvalError {
+            ctx.props.viscosity(cv1.p, cv1.t).ok_or_else(|| EvalError {
                 message: format!("fluid '{}' has no viscosity model", ctx.props.name()),
             })
         };
@@ -185,7 +226,7 @@ impl Component for Pump {
                 };
                 reference_flow_m3_per_s
                     * load
-                    * (out.t / reference_temperature_k).powf(*exponent)
+                    * (cv1.t / reference_temperature_k).powf(*exponent)
                     * (1.0 + discharge_coefficient * qd / discharge_reference_m3_per_s)
             }
             Leakage::Efficiency(eta) => (1.0 - eta) * q_geo_abs,
@@ -201,7 +242,11 @@ impl Component for Pump {
                 if w == 0.0 {
                     0.0
                 } else {
-                    viscous * mu()? * w.abs() * vd + friction * dp.abs() * vd + constant_n_m
+                    // the viscous and Coulomb terms scale with the stroke |x| of a variable unit
+                    // (the coefficients are per swept displacement; a unit at zero stroke keeps
+                    // only M_c and its leakage)
+                    let swept = x.abs() * vd;
+                    viscous * mu()? * w.abs() * swept + friction * dp.abs() * swept + constant_n_m
                 }
             }
             TorqueLoss::Efficiency(eta) => {
@@ -215,6 +260,33 @@ impl Component for Pump {
         };
         let p_ideal = m_ideal * w;
         let l_m = m_loss * w.abs();
+        let eps = 0.01 * vd * w.abs() + 1e-12;
+        let s_pos = 0.5 * (1.0 + q_geo / q_geo.hypot(eps));
+        let s_neg = 1.0 - s_pos;
+        if let Some(r) = self.replenish {
+            let rho_r = ctx.fluid[r].rho;
+            ctx.flow(r, self.inlet, rho_r * s_pos * q_s);
+            ctx.flow(r, self.outlet, rho_r * s_neg * q_s);
+        }
+        if let (Some(body), Some(case)) = (self.body, self.case) {
+            let rho = cv1.rho;
+            ctx.flow(self.inlet, body, rho * (q_geo + s_neg * q_s));
+            ctx.flow(body, self.outlet, rho * (q_geo - s_pos * q_s));
+            ctx.flow(body, case, rho * q_s);
+            let l_v = q_s * (cv1.p - ctx.fluid[case].p).max(0.0);
+            let f = self.case_heat.fraction(l_v, l_m);
+            ctx.shaft_work(body, p_ideal + l_m - f * l_m);
+            ctx.shaft_work(case, f * l_m);
+            ctx.output(&[
+                q_geo,
+                q_s,
+                p_ideal + l_m,
+                l_m,
+                l_v,
+                (m_ideal + m_loss * w.signum()),
+            ]);
+            return Ok(());
+        }
         ctx.flow(self.inlet, self.outlet, rho_up * q_geo);
         // leakage from the high-pressure side (DC pumps are over-centre, PHYSICS.md 4.1)
         let (high, low_p) = if out.p >= inl.p {
@@ -231,16 +303,7 @@ impl Component for Pump {
         ctx.flow(high, leak_to, rho_h * q_s);
         let p_case = self.case.map_or(low_p, |c| ctx.fluid[c].p);
         let l_v = q_s * (ctx.fluid[high].p - p_case).max(0.0);
-        let f = match self.case_heat {
-            CaseHeat::Fraction(f) => f,
-            CaseHeat::ShareOfTotal(s) => {
-                if l_m > 0.0 {
-                    ((s * (l_v + l_m) - l_v) / l_m).clamp(0.0, 1.0)
-                } else {
-                    0.0
-                }
-            }
-        };
+        let f = self.case_heat.fraction(l_v, l_m);
         let to_case = if self.case.is_some() { f * l_m } else { 0.0 };
         ctx.shaft_work(self.outlet, p_ideal + l_m - to_case);
         if let Some(c) = self.case {

@@ -5,6 +5,7 @@
 use super::conductor::port_temperature;
 use crate::network::bdf::EvalError;
 use crate::network::port::Port;
+use crate::network::signal::Source;
 use crate::network::system::{Component, Ctx};
 
 /// Stefan–Boltzmann constant (W/(m² K⁴)).
@@ -19,8 +20,11 @@ pub struct Radiation {
     pub a: Port,
     /// Second port.
     pub b: Port,
-    /// GR = ε_eff A F (m²).
+    /// GR = ε_eff A F (m²), times `area_scale`.
     pub gr_m2: f64,
+    /// 1, or a signal of the area (m²) when the area moves (a cylinder chamber's outer
+    /// surface); `gr_m2` then holds ε_eff F.
+    pub area_scale: Source,
 }
 
 /// Linearised radiation coefficient `h_rad = ε σ (T_s + T_sur)(T_s² + T_sur²)` (W/(m² K)).
@@ -35,9 +39,13 @@ impl Component for Radiation {
     fn ports(&self) -> Vec<Port> {
         vec![self.a, self.b]
     }
+    fn signals(&self) -> Vec<usize> {
+        super::signal_list(&[self.area_scale])
+    }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let (ta, tb) = (port_temperature(ctx, self.a), port_temperature(ctx, self.b));
-        let q = STEFAN_BOLTZMANN * self.gr_m2 * (ta.powi(4) - tb.powi(4));
+        let gr = self.gr_m2 * super::value(self.area_scale, ctx.signals);
+        let q = STEFAN_BOLTZMANN * gr * (ta.powi(4) - tb.powi(4));
         ctx.heat(self.a, self.b, q);
         ctx.output(&[q]);
         Ok(())

@@ -5,6 +5,7 @@
 
 use crate::network::bdf::EvalError;
 use crate::network::port::Port;
+use crate::network::signal::Source;
 use crate::network::system::{Component, Ctx};
 
 /// A relief valve.
@@ -16,8 +17,9 @@ pub struct ReliefValve {
     pub a: usize,
     /// Outlet.
     pub b: usize,
-    /// Cracking pressure difference (Pa).
-    pub crack_pa: f64,
+    /// Cracking pressure difference (Pa), fixed or a signal (a proportional pressure valve,
+    /// e.g. the fan valve of [E §4.5] that sets Δp_fan).
+    pub crack_pa: Source,
     /// Flow gain k_rv (m³/(s Pa)).
     pub gain_m3_per_s_pa: f64,
     /// Smoothing width (Pa).
@@ -33,9 +35,12 @@ impl Component for ReliefValve {
     fn ports(&self) -> Vec<Port> {
         vec![Port::Fluid(self.a), Port::Fluid(self.b)]
     }
+    fn signals(&self) -> Vec<usize> {
+        super::signal_list(&[self.crack_pa])
+    }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let (dp, rho) = ctx.path_state(self.a, self.b);
-        let x = dp - self.crack_pa;
+        let x = dp - super::value(self.crack_pa, ctx.signals);
         let over = 0.5 * ((x * x + self.smoothing_pa * self.smoothing_pa).sqrt() + x);
         let q = self.gain_m3_per_s_pa * over + self.leakage_m3_per_s_pa * dp;
         let mdot = rho * q;

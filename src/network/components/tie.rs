@@ -7,7 +7,11 @@
 //! UA = Nu k / D_h · A_wetted
 //! ```
 //!
-//! with the bulk properties of the lump (ṁ is half the sum of |ṁ| of the lump's paths). A film
+//! with the bulk properties of the lump (ṁ is half the sum of |ṁ| of the lump's paths). With
+//! `natural_convection_height_m` the film has the floor of PHYSICS.md 2.3 (ii) for volumes that
+//! are not pipes: `h = (h_forced³ + h_nat³)^⅓`, h_nat from the Churchill–Chu vertical plate with
+//! oil properties and ΔT = |T_oil − T_wall|. The wetted area may be a signal (a chamber whose
+//! wall length moves with the piston). A film
 //! is counted once: a tie either uses a lump file's film or this correlation, never both.
 
 use crate::network::bdf::EvalError;
@@ -28,8 +32,11 @@ pub enum TieLaw {
         length_m: f64,
         /// Flow area (m²).
         flow_area_m2: f64,
-        /// Wetted area (m²).
-        wetted_area_m2: f64,
+        /// Wetted area (m²), fixed or a signal (a moving chamber).
+        wetted_area_m2: Source,
+        /// Height (m) of the natural-convection floor `Nu ≥ Nu_nat` (PHYSICS.md 2.3 (ii)) for
+        /// volumes that are not pipes with a through-flow (pump housings, chambers, tanks).
+        natural_height_m: Option<f64>,
     },
 }
 
@@ -56,6 +63,7 @@ impl Tie {
                 length_m,
                 flow_area_m2,
                 wetted_area_m2,
+                natural_height_m,
             } => {
                 let st = ctx.fluid[self.lump];
                 let mu = ctx.props.viscosity(st.p, st.t);
@@ -71,7 +79,20 @@ impl Tie {
                 let re = ctx.throughflow(self.lump) * diameter_m / (flow_area_m2 * mu);
                 let pr = mu * st.cp / k;
                 let (nu, _) = crate::correlations::duct_nusselt(re, pr, diameter_m / length_m);
-                Ok(nu * k / diameter_m * wetted_area_m2)
+                let mut h = nu * k / diameter_m;
+                if let Some(l) = natural_height_m {
+                    // Churchill–Chu vertical plate with oil properties at the bulk temperature,
+                    // ΔT = |T_oil − T_wall|, blended with the forced film as (h_f³ + h_n³)^⅓
+                    // (Churchill's mixed-convection sum)
+                    let dt = (st.t - ctx.thermal[self.node]).abs();
+                    let beta = ctx.props.expansion(st.p, st.t);
+                    let nu_k = mu / st.rho;
+                    let alpha = k / (st.rho * st.cp);
+                    let ra = 9.80665 * beta * dt * l.powi(3) / (nu_k * alpha);
+                    let h_nat = super::convection::nu_vertical_plate(ra, pr) * k / l;
+                    h = (h.powi(3) + h_nat.powi(3)).cbrt();
+                }
+                Ok(h * super::value(*wetted_area_m2, ctx.signals))
             }
         }
     }
@@ -87,7 +108,7 @@ impl Component for Tie {
     fn signals(&self) -> Vec<usize> {
         match &self.law {
             TieLaw::Fixed(s) => super::signal_list(&[*s]),
-            TieLaw::Duct { .. } => Vec::new(),
+            TieLaw::Duct { wetted_area_m2, .. } => super::signal_list(&[*wetted_area_m2]),
         }
     }
     fn phase(&self) -> u8 {
