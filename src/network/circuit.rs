@@ -2451,6 +2451,7 @@ fn read_component(
             reference_flow_m3_per_s: f
                 .opt("reference_flow_m3_per_s", Dimension::VOLUME_FLOW)?
                 .unwrap_or(5.54e-4),
+            size_scale: f.non_negative("size_scale", Dimension::NONE, Some(1.0))?,
         }),
         other => {
             return Err(f.err(

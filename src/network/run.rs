@@ -635,7 +635,7 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
             .map(|e| e.name.clone())
             .unwrap_or_else(|| "(no single element)".into());
         warnings.push(format!(
-            "energy residual {:.3e} of the throughput exceeds {:.0e}; the largest non-conservative term is in '{worst}' (imposed-pressure lumps are integrated in T and close only to the tolerance)",
+            "energy residual {:.3e} of the throughput exceeds {:.0e}; the element with the largest exchange across the boundary is '{worst}' (every unknown is conservative, so the residual follows Newton's convergence: tighten rtol)",
             ledger.energy_residual_relative, settings.residual_warning
         ));
     }

@@ -18,6 +18,12 @@
 //! low = 0.8
 //! high = 0.95
 //! values = [0.8, 0.9, 0.95]          # grid (default: [low, nominal, high])
+//!
+//! [[parameter]]                      # one value set on several fields, each with an offset:
+//! name = "t_amb.value"               # the ambient, the initial temperature of everything, the
+//! also = ["*.temperature_k", "reservoir*.temperature_k", "hood.temperature_k"]   # tank +10 K,
+//! offsets = [0.0, 10.0, 15.0]        # the hood +15 K (later keys in sort order win)
+//! nominal = 298.15
 //! ```
 //!
 //! Monte Carlo draws each parameter uniformly in [low, high] from a seeded generator
@@ -55,6 +61,16 @@ pub struct Parameter {
     pub high: f64,
     /// Grid values.
     pub values: Vec<f64>,
+    /// Further fields that receive the value plus an offset (`also`, `offsets`).
+    pub also: Vec<(String, f64)>,
+}
+
+impl Parameter {
+    /// The overrides this parameter makes at `value`.
+    pub fn overrides(&self, value: f64) -> impl Iterator<Item = (String, f64)> + '_ {
+        std::iter::once((self.name.clone(), value))
+            .chain(self.also.iter().map(move |(k, o)| (k.clone(), value + o)))
+    }
 }
 
 /// An output of a study: a column and a statistic.
@@ -111,6 +127,23 @@ pub struct Study {
     pub seed: u64,
     /// Threads (default: the machine's parallelism).
     pub threads: usize,
+    /// Overrides every run makes (`[study] fixed = { "amb.temperature_k" = 298.15 }`), after
+    /// the parameters' (a fixed key wins over a parameter's wildcard).
+    pub fixed: BTreeMap<String, f64>,
+}
+
+impl Study {
+    /// The overrides of one run.
+    fn overrides(&self, values: &[f64]) -> BTreeMap<String, f64> {
+        let mut o: BTreeMap<String, f64> = self
+            .parameters
+            .iter()
+            .zip(values)
+            .flat_map(|(p, v)| p.overrides(*v))
+            .collect();
+        o.extend(self.fixed.iter().map(|(k, v)| (k.clone(), *v)));
+        o
+    }
 }
 
 /// One run of a study.
@@ -151,7 +184,11 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
         .and_then(|v| v.as_table())
         .ok_or_else(|| err(path, "study", "missing [study] table"))?;
     for k in study.keys() {
-        if !["circuit", "method", "outputs", "samples", "seed", "threads"].contains(&k.as_str()) {
+        if ![
+            "circuit", "method", "outputs", "samples", "seed", "threads", "fixed",
+        ]
+        .contains(&k.as_str())
+        {
             return Err(err(path, &format!("study.{k}"), "unknown field"));
         }
     }
@@ -220,7 +257,7 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
                 .to_string();
             let place = format!("parameter '{name}'");
             for k in t.keys() {
-                if !["name", "nominal", "low", "high", "values"].contains(&k.as_str()) {
+                if !["name", "nominal", "low", "high", "values", "also", "offsets"].contains(&k.as_str()) {
                     return Err(err(path, &format!("{place}.{k}"), "unknown field"));
                 }
             }
@@ -251,12 +288,54 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
             } else {
                 values
             };
+            let strings = |k: &str| -> Result<Vec<String>, CircuitError> {
+                match t.get(k) {
+                    None => Ok(Vec::new()),
+                    Some(toml::Value::Array(a)) => a
+                        .iter()
+                        .map(|v| {
+                            v.as_str()
+                                .map(String::from)
+                                .ok_or_else(|| err(path, &format!("{place}.{k}"), "expected field names"))
+                        })
+                        .collect(),
+                    Some(_) => Err(err(
+                        path,
+                        &format!("{place}.{k}"),
+                        "expected a list of field names",
+                    )),
+                }
+            };
+            let also_names = strings("also")?;
+            let offsets: Vec<f64> = match t.get("offsets") {
+                Some(toml::Value::Array(a)) => a.iter().filter_map(num).collect(),
+                None => vec![0.0; also_names.len()],
+                Some(_) => {
+                    return Err(err(
+                        path,
+                        &format!("{place}.offsets"),
+                        "expected a list of numbers",
+                    ))
+                }
+            };
+            if offsets.len() != also_names.len() {
+                return Err(err(
+                    path,
+                    &format!("{place}.offsets"),
+                    format!(
+                        "{} offsets for {} fields in 'also'",
+                        offsets.len(),
+                        also_names.len()
+                    ),
+                ));
+            }
             parameters.push(Parameter {
                 name,
                 nominal,
                 low,
                 high,
                 values,
+                also: also_names.into_iter().zip(offsets).collect(),
             });
         }
     }
@@ -268,7 +347,26 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
         file: circuit_path.clone(),
         source: e,
     })?;
-    let nominal: BTreeMap<String, f64> = parameters.iter().map(|p| (p.name.clone(), p.nominal)).collect();
+    let fixed: BTreeMap<String, f64> = match study.get("fixed") {
+        None => BTreeMap::new(),
+        Some(toml::Value::Table(t)) => {
+            let mut m = BTreeMap::new();
+            for (k, v) in t {
+                let x = num(v).ok_or_else(|| err(path, &format!("study.fixed.{k}"), "expected a number"))?;
+                m.insert(k.clone(), x);
+            }
+            m
+        }
+        Some(_) => {
+            return Err(err(
+                path,
+                "study.fixed",
+                "expected a table \"name.field\" = value",
+            ))
+        }
+    };
+    let mut nominal: BTreeMap<String, f64> = parameters.iter().flat_map(|p| p.overrides(p.nominal)).collect();
+    nominal.extend(fixed.iter().map(|(k, v)| (k.clone(), *v)));
     let c = circuit::parse(&text, &circuit_path, &nominal)?;
     let cols = super::run::columns(&c.system);
     for o in &outputs {
@@ -297,6 +395,7 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
         samples,
         seed,
         threads,
+        fixed,
     })
 }
 
@@ -376,12 +475,7 @@ pub fn run_study(
                 if i >= sets.len() {
                     break;
                 }
-                let overrides: BTreeMap<String, f64> = study
-                    .parameters
-                    .iter()
-                    .zip(&sets[i])
-                    .map(|(p, v)| (p.name.clone(), *v))
-                    .collect();
+                let overrides = study.overrides(&sets[i]);
                 let r = match circuit::parse(&text, &study.circuit, &overrides) {
                     Err(e) => StudyRun {
                         values: sets[i].clone(),

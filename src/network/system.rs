@@ -6,7 +6,7 @@
 //! |---|---|---|
 //! | fluid `tank` (own p, T: PHYSICS.md 1.4 `State`) | m, U | `dm/dt = Σṁ`, `dU/dt = Σṁ h_up + Q + P − p dV/dt` (M1, E1) |
 //! | fluid `open-tank` (p fixed, level free) | m, H = U + pV | `dm/dt = Σṁ`, `dH/dt = Σṁ h_up + Q + P` |
-//! | fluid `imposed` (p(t) given: `Imposed`) | T | (T1) `ρVc_p dT/dt = Σṁ_in(h_in − h) + Q + P + βTV dp/dt` |
+//! | fluid `imposed` (p(t) given: `Imposed`) | U = m(p, T) u(p, T), m = ρ(p, T) V | `dU/dt = (∂U/∂T) dT/dt + (∂U/∂p) ṗ + (∂U/∂V) V̇` with dT/dt from (T1) `ρVc_p dT/dt = Σṁ_in(h_in − h) + Q + P + βTV dp/dt`; T from U at the imposed p |
 //! | fluid `junction` (no volume) | p, T (algebraic) | `0 = Σṁ`, `0 = Σṁ_in (h_in − h)` |
 //! | fluid `plenum` | – | p, T given; outside the system |
 //! | thermal `diffusion` | E | `dE/dt = ΣQ`, `T = T(E)` from C(T) |
@@ -17,6 +17,12 @@
 //! the change of variables); the pressure and temperature are recovered from the EOS at every
 //! evaluation. Their advantage is that the stored mass and energy are linear in the unknowns, so
 //! the BDF solution conserves them to round-off and the ledger closes whatever the tolerance.
+//! An imposed lump's U is conservative in the same sense: its rate is the exact derivative of
+//! the stored energy, so the exchange with the pressure source (booked as the difference
+//! between that rate and what the flows, heat and work bring) integrates to the stored change
+//! exactly. With T as the unknown instead, the BDF's error of integrating the imposed p(t) itself
+//! (which the error test does not see) left a residual of 1e-4 of the throughput on the
+//! excavator's closed circuits, and it did not shrink with the tolerance.
 //!
 //! ## Ledger
 //! Every transfer across the system boundary (into a plenum or a boundary node, shaft work,
@@ -623,6 +629,9 @@ pub struct System {
     thermal_external: Vec<bool>,
     /// Guesses for the EOS inversion (last p, T per node).
     guesses: std::cell::RefCell<Vec<(f64, f64)>>,
+    /// Mass of each fluid node at its last evaluated state (kg): the error scale of an imposed
+    /// lump's energy needs it, and its volume may be driven.
+    last_mass: std::cell::RefCell<Vec<f64>>,
     /// Time frozen for a steady solve.
     pub frozen_time: Option<f64>,
     /// End of the current integration segment (the next breakpoint, s). A step that ends
@@ -796,8 +805,8 @@ impl System {
                 }
                 FluidKind::Imposed { .. } => {
                     mass.push(1.0);
-                    atol.push(settings.atol_temperature_k);
-                    names.push(format!("{}.temperature_k", node.name));
+                    atol.push(m0 * cp * settings.atol_temperature_k);
+                    names.push(format!("{}.internal_energy_j", node.name));
                     n += 1;
                     fluid_external.push(false);
                 }
@@ -869,6 +878,7 @@ impl System {
             fluid_external,
             thermal_external,
             guesses: std::cell::RefCell::new(Vec::new()),
+            last_mass: std::cell::RefCell::new(Vec::new()),
             frozen_time: None,
             segment_end_s: f64::INFINITY,
             scratch: std::cell::RefCell::new(Scratch::default()),
@@ -884,6 +894,7 @@ impl System {
         };
         sys.refresh_caches();
         sys.guesses = std::cell::RefCell::new(sys.fluid_nodes.iter().map(|f| f.initial).collect());
+        sys.last_mass = std::cell::RefCell::new(vec![f64::NAN; sys.fluid_nodes.len()]);
         sys.build_pattern();
         sys
     }
@@ -1193,7 +1204,15 @@ impl System {
                     y[i] = initial_volume_m3 / props.specific_volume(p, t);
                     y[i + 1] = y[i] * props.enthalpy(p, t);
                 }
-                FluidKind::Imposed { .. } => y[i] = t,
+                FluidKind::Imposed { pressure, volume, .. } => {
+                    let p = self.signals[*pressure].time_value(0.0, &self.signals);
+                    let p = if p > 0.0 { p } else { node.initial.0 };
+                    let vol = match volume {
+                        VolumeLaw::Fixed(v) => *v,
+                        _ => self.driven_volume_at(idx, &sig_vals),
+                    };
+                    y[i] = vol / props.specific_volume(p, t) * props.internal_energy(p, t);
+                }
                 FluidKind::Junction => {
                     y[i] = p;
                     y[i + 1] = t;
@@ -1296,6 +1315,7 @@ impl System {
         for i in 0..nf {
             let st = self.fluid_state(i, t, y, signals, volumes, guesses[i])?;
             guesses[i] = (st.p, st.t);
+            self.last_mass.borrow_mut()[i] = st.mass;
             fluid[i] = st;
         }
         drop(guesses);
@@ -1783,18 +1803,19 @@ impl System {
                 } else {
                     (de - st.h * dm + beta * tt * st.volume * st.dpdt) / (st.mass * st.cp)
                 };
+                // the unknown U = (V/v) h − p V: its exact rate along (T(t), p(t), V(t))
+                let (vt, vp) = (
+                    props.volume_temperature_derivative(p, tt),
+                    props.volume_pressure_derivative(p, tt),
+                );
+                let (ht, hp) = (st.cp, props.enthalpy_pressure_derivative(p, tt));
+                let dv = vt * dtdt + vp * st.dpdt;
+                let dh = ht * dtdt + hp * st.dpdt;
+                let de_dt = st.dvdt * st.h / v + st.volume * (dh * v - st.h * dv) / (v * v)
+                    - st.dpdt * st.volume
+                    - p * st.dvdt;
                 if ledger.is_some() {
-                    // exchange with the pressure source: dE/dt − (E_in − p dV/dt)
-                    let (vt, vp) = (
-                        props.volume_temperature_derivative(p, tt),
-                        props.volume_pressure_derivative(p, tt),
-                    );
-                    let (ht, hp) = (st.cp, props.enthalpy_pressure_derivative(p, tt));
-                    let dv = vt * dtdt + vp * st.dpdt;
-                    let dh = ht * dtdt + hp * st.dpdt;
-                    let de_dt = st.dvdt * st.h / v + st.volume * (dh * v - st.h * dv) / (v * v)
-                        - st.dpdt * st.volume
-                        - p * st.dvdt;
+                    // exchange with the pressure source: dU/dt − (E_in − p dV/dt)
                     let w = -p * st.dvdt;
                     let x = de_dt - de - w;
                     let dm_src = st.dvdt / v - st.volume * dv / (v * v) - dm;
@@ -1803,7 +1824,7 @@ impl System {
                     book[account::MASS] = dm_src;
                     book[account::THROUGHPUT] = w.abs() + x.abs();
                 }
-                [dtdt, 0.0]
+                [de_dt, 0.0]
             }
             FluidKind::Junction => {
                 let eps = self.settings.junction_regularisation_kg_per_s;
@@ -1910,7 +1931,6 @@ impl System {
                 }
             }
             FluidKind::Imposed { pressure, volume, .. } => {
-                let tt = y[s];
                 let p = signals[*pressure];
                 let dpdt = self.signals[*pressure].slope(t, &self.signals);
                 let (vol, dvdt) = match volume {
@@ -1927,6 +1947,12 @@ impl System {
                         }
                     },
                 };
+                let tt = imposed_temperature(props, p, vol, y[s], guess.1).ok_or_else(|| EvalError {
+                    message: format!(
+                        "fluid lump '{}': no temperature for internal energy {} J at the imposed {p} Pa, {vol} m3",
+                        node.name, y[s]
+                    ),
+                })?;
                 let rho = props.density(p, tt);
                 FluidState {
                     p,
@@ -1987,7 +2013,6 @@ impl System {
     /// Stored energy (J) and mass (kg) of the system at `y` (given the snapshot's fluid states):
     /// Σ U of tanks and imposed lumps, Σ H of open tanks, Σ E of diffusion nodes.
     pub fn stored(&self, y: &[f64], snap: &Snapshot) -> (f64, f64) {
-        let props = &*self.props;
         let (mut e, mut m) = (0.0, 0.0);
         for (i, node) in self.fluid_nodes.iter().enumerate() {
             let s = node.first_state;
@@ -1997,9 +2022,8 @@ impl System {
                     e += y[s + 1];
                 }
                 FluidKind::Imposed { .. } => {
-                    let st = snap.fluid[i];
-                    m += st.mass;
-                    e += st.mass * props.internal_energy(st.p, st.t);
+                    m += snap.fluid[i].mass;
+                    e += y[s];
                 }
                 _ => {}
             }
@@ -2011,28 +2035,48 @@ impl System {
         }
         (e, m)
     }
+}
 
-    /// Stored energy of each fluid and thermal node (J), for per-component reporting.
-    pub fn node_energies(&self, y: &[f64], snap: &Snapshot) -> Vec<(String, f64)> {
-        let props = &*self.props;
-        let mut out = Vec::new();
-        for (i, node) in self.fluid_nodes.iter().enumerate() {
-            let s = node.first_state;
-            let e = match node.kind {
-                FluidKind::Tank(_) | FluidKind::OpenTank { .. } => y[s + 1],
-                FluidKind::Imposed { .. } => {
-                    snap.fluid[i].mass * props.internal_energy(snap.fluid[i].p, snap.fluid[i].t)
-                }
-                _ => continue,
-            };
-            out.push((node.name.clone(), e));
+/// T of an imposed lump from its internal energy U at the imposed p and volume V:
+/// `U(T) = (V/v(p, T)) u(p, T)`, Newton from `guess` (U rises with T by about m c_v per K, so
+/// a few iterations reach round-off).
+fn imposed_temperature(props: &dyn Fluid, p: f64, vol: f64, u_total: f64, guess: f64) -> Option<f64> {
+    let mut t = if guess > 0.0 { guess } else { 300.0 };
+    for _ in 0..40 {
+        let v = props.specific_volume(p, t);
+        let u = props.internal_energy(p, t);
+        let vt = props.volume_temperature_derivative(p, t);
+        let ut = props.specific_heat(p, t) - p * vt;
+        let f = vol * u / v - u_total;
+        let df = vol * (ut * v - u * vt) / (v * v);
+        if !(df > 0.0) || !f.is_finite() {
+            return None;
         }
-        for node in &self.thermal_nodes {
-            if let ThermalKind::Diffusion(_) = node.kind {
-                out.push((node.name.clone(), y[node.first_state]));
-            }
+        let dt = (f / df).clamp(-50.0, 50.0);
+        t -= dt;
+        if dt.abs() < 1e-12 * t.abs() {
+            return (t > 0.0).then_some(t);
         }
-        out
+    }
+    None
+}
+
+impl System {
+    /// Mass (kg) of fluid node i at its last evaluated state; before any evaluation, ρ V at
+    /// (p, T) for a fixed volume and 1e-3 m³ of oil otherwise.
+    fn imposed_mass(&self, i: usize, p: f64, t: f64) -> f64 {
+        let m = self.last_mass.borrow().get(i).copied().unwrap_or(f64::NAN);
+        if m > 0.0 {
+            return m;
+        }
+        let v = match self.fluid_nodes[i].kind {
+            FluidKind::Imposed {
+                volume: VolumeLaw::Fixed(v),
+                ..
+            } => v,
+            _ => 1e-3,
+        };
+        self.props.density(p, t) * v
     }
 }
 
@@ -2212,6 +2256,13 @@ impl OdeSystem for System {
             // datum-free, in the units `error_coordinates` maps to: a tank's mass by its
             // pressure (m/K per Pa), its energy by m c_p per K; an open tank's mass by its level
             // (the default `atol + rtol m`), its enthalpy by m c_p per K
+            if let FluidKind::Imposed { .. } = node.kind {
+                // U by m c_p per K (its mass is not an unknown: ρ V at the last state)
+                let (p, t) = guesses[i];
+                let m = self.imposed_mass(i, p, t);
+                scale[s] = m * props.specific_heat(p, t) * (self.settings.atol_temperature_k + rtol * t);
+                continue;
+            }
             if !matches!(node.kind, FluidKind::Tank(_) | FluidKind::OpenTank { .. }) {
                 continue;
             }

@@ -5,6 +5,7 @@
 //! Q_rej  = min_smooth(k_cool (T_in − T_air), ṁ c_p (T_in − T_air))   (ε-NTU cap)
 //! ```
 //!
+//! `size_scale` multiplies k (a cooler of another area at the regressed coefficients per area).
 //! The heat leaves the cooler's oil lump to the air node. T_in is the temperature of the lump
 //! that feeds the cooler (`inlet`), Q and ṁ the through-flow of the cooler lump (evaluated after
 //! all flows, phase 2). The normalisations are parameters (PHYSICS.md 7.5: configurable).
@@ -35,6 +36,9 @@ pub struct Cooler {
     pub reference_pressure_pa: f64,
     /// Flow normalisation (m³/s), 5.54e-4 in [E].
     pub reference_flow_m3_per_s: f64,
+    /// Size relative to the regressed cooler (its area over the 3.46 m² of [E]): k scales with
+    /// it at the same coefficient per area (the cooling study varies it).
+    pub size_scale: f64,
 }
 
 impl Component for Cooler {
@@ -55,8 +59,9 @@ impl Component for Cooler {
         let mdot = ctx.throughflow(self.lump);
         let q = mdot / st.rho;
         let dp_fan = super::value(self.fan_pressure_pa, ctx.signals);
-        let k = self.a_w_per_k * dp_fan / self.reference_pressure_pa
-            + self.b_w_per_k * q / self.reference_flow_m3_per_s;
+        let k = self.size_scale
+            * (self.a_w_per_k * dp_fan / self.reference_pressure_pa
+                + self.b_w_per_k * q / self.reference_flow_m3_per_s);
         let t_air = super::conductor::port_temperature(ctx, self.air);
         let t_in = ctx.fluid[self.inlet].t;
         let cap = mdot * st.cp;
