@@ -56,6 +56,9 @@ struct CycleArgs {
     /// Output CSV (default: the spec's name with .csv).
     #[arg(short, long)]
     out: Option<PathBuf>,
+    /// Print one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Args)]
@@ -1117,6 +1120,16 @@ fn run_cycle(a: CycleArgs) -> Result<()> {
         out.display(),
         t.elapsed().as_secs_f64()
     );
+    if a.json {
+        print_json(&json!({
+            "file": out.display().to_string(),
+            "rows": rows,
+            "cycles": cycles,
+            "duration_s": spec.duration_s,
+            "sample_rate_hz": spec.sample_rate_hz,
+            "wall_time_s": t.elapsed().as_secs_f64(),
+        }))?;
+    }
     Ok(())
 }
 
