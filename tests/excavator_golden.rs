@@ -133,6 +133,41 @@ fn the_excavator_golden_run_reproduces_its_recorded_values_and_the_physics_check
     // the V7 number itself: V_oil(20 bar g) = 2.1502529 L (1e-6)
     let v20 = 4e-3 * (1.0 - (p0 / (20e5 + 101_325.0)).powf(0.8));
     assert!((v20 / 2.1502529e-3 - 1.0).abs() < 1e-6, "V7 {v20}");
+    // [E Eq 24] in mass flows with the LP line's compliance (predictive mode, PHYSICS.md 5.1):
+    // ṁ_cooler = ṁ_cp − ṁ_lp − ṁ_acc − dm_line/dt, with ṁ_cp what the charge-pump system delivers
+    // into the LP line (fan motor and fan valve) and ṁ_lp the make-up of [E Eq 25] (the cylinders'
+    // area differences and the leakage every closed-circuit unit replenishes); to 1e-6 of ṁ_cp
+    let rho = |lump: &str, row: &[f64]| {
+        row[col(&format!("{lump}.mass_kg"))] / row[col(&format!("{lump}.volume_m3"))]
+    };
+    let flow = |name: &str, row: &[f64]| row[col(&format!("{name}.mass_flow_kg_per_s"))];
+    for row in &r.rows[1..] {
+        let m_cp =
+            rho("fan_cv", row) * row[col("fan_motor.geometric_flow_m3_per_s")] + flow("fan_valve", row);
+        let mut m_lp = 0.0;
+        for c in ["boom", "stick", "bucket"] {
+            m_lp += flow(&format!("{c}_makeup_a.valve"), row) + flow(&format!("{c}_makeup_b.valve"), row);
+        }
+        for unit in [
+            "boom_pump.unit",
+            "stick_pump.unit",
+            "bucket_pump.unit",
+            "swing_pump.unit",
+            "slew.motor",
+        ] {
+            m_lp += rho("lp", row) * row[col(&format!("{unit}.leakage_flow_m3_per_s"))];
+        }
+        let m_acc = flow("accumulator.neck", row);
+        let dm_line = row[col("lp.net_inflow_kg_per_s")];
+        let m_cooler = flow("lp_relief", row);
+        let residual = m_cooler - (m_cp - m_lp - m_acc - dm_line);
+        assert!(
+            residual.abs() < 1e-6 * m_cp,
+            "Eq 24 at t = {} s: cooler {m_cooler} kg/s, balance {} (residual {residual})",
+            row[0],
+            m_cp - m_lp - m_acc - dm_line
+        );
+    }
     // the LP line sits above its 30 bar g relief setting by the override: 2 bar at the charge
     // flow, up to ~3.5 bar when a retracting cylinder returns its area difference as well
     // (0.9e-3 m³/s at 2.77e-9 m³/(s Pa) plus the cooler's orifice)

@@ -152,7 +152,13 @@ fn snapshot(sys: &System, t: f64, y: &[f64]) -> Result<Snapshot, SimError> {
 pub fn columns(sys: &System) -> Vec<String> {
     let mut c = vec!["time_s".to_string()];
     for n in &sys.fluid_nodes {
-        for q in ["pressure_pa", "temperature_k", "mass_kg", "volume_m3"] {
+        for q in [
+            "pressure_pa",
+            "temperature_k",
+            "mass_kg",
+            "volume_m3",
+            "net_inflow_kg_per_s",
+        ] {
             c.push(format!("{}.{q}", n.name));
         }
     }
@@ -187,8 +193,9 @@ impl Recorder {
     fn record(&mut self, sys: &System, t: f64, y: &[f64], q: &[f64]) -> Result<(), SimError> {
         let snap = snapshot(sys, t, y)?;
         let mut row = vec![t];
-        for s in &snap.fluid {
-            row.extend([s.p, s.t, s.mass, s.volume]);
+        for (i, s) in snap.fluid.iter().enumerate() {
+            // Σṁ of the paths at the node (dm/dt of a lump with its own mass)
+            row.extend([s.p, s.t, s.mass, s.volume, snap.acc.mass[i]]);
         }
         row.extend_from_slice(&snap.thermal);
         row.extend_from_slice(&snap.signals);

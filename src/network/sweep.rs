@@ -28,6 +28,19 @@
 //!
 //! Monte Carlo draws each parameter uniformly in [low, high] from a seeded generator
 //! (SplitMix64), so a study is reproducible.
+//!
+//! A grid study may ask for a design point (`[study.design]`): for each combination of the other
+//! parameters, the smallest value of `along` at which `output` is at or below `limit` (linear
+//! interpolation between the two grid values that bracket it; the output must fall as `along`
+//! grows), with every other output interpolated there, written to `design.csv` and plotted
+//! against the first other parameter (`design_*.png`/`.svg`):
+//!
+//! ```toml
+//! [study.design]
+//! along = "cooler.air.size_scale"
+//! output = "hottest_fluid_k:metric"
+//! limit = 353.15
+//! ```
 
 use super::circuit::{self, CircuitError, ReportSpec};
 use super::output::metric_value;
@@ -130,6 +143,85 @@ pub struct Study {
     /// Overrides every run makes (`[study] fixed = { "amb.temperature_k" = 298.15 }`), after
     /// the parameters' (a fixed key wins over a parameter's wildcard).
     pub fixed: BTreeMap<String, f64>,
+    /// Design-point search of a grid study.
+    pub design: Option<Design>,
+}
+
+/// `[study.design]`: the smallest `along` that keeps `output` at or below `limit`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Design {
+    /// Index of the parameter searched along.
+    pub along: usize,
+    /// Index of the output limited.
+    pub output: usize,
+    /// The limit.
+    pub limit: f64,
+}
+
+/// One design point: the other parameters' values, the required `along` (NaN when no grid
+/// value meets the limit), whether it is the smallest grid value (the limit may be met below
+/// it), and every output interpolated there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DesignPoint {
+    /// Values of the other parameters (in study order, `along` left out).
+    pub others: Vec<f64>,
+    /// Required value of `along`.
+    pub required: f64,
+    /// The smallest grid value already meets the limit.
+    pub at_grid_start: bool,
+    /// Outputs at the design point.
+    pub outputs: Vec<f64>,
+}
+
+/// The design points of a grid study's runs.
+pub fn design_points(study: &Study, runs: &[StudyRun]) -> Vec<DesignPoint> {
+    let Some(d) = &study.design else {
+        return Vec::new();
+    };
+    let mut groups: Vec<(Vec<f64>, Vec<&StudyRun>)> = Vec::new();
+    for r in runs {
+        let others: Vec<f64> = r
+            .values
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != d.along)
+            .map(|(_, v)| *v)
+            .collect();
+        match groups.iter_mut().find(|(o, _)| *o == others) {
+            Some((_, g)) => g.push(r),
+            None => groups.push((others, vec![r])),
+        }
+    }
+    let mut out = Vec::new();
+    for (others, mut g) in groups {
+        g.retain(|r| r.error.is_none() && r.outputs[d.output].is_finite());
+        g.sort_by(|a, b| a.values[d.along].total_cmp(&b.values[d.along]));
+        let n_out = study.outputs.len();
+        let mut point = DesignPoint {
+            others,
+            required: f64::NAN,
+            at_grid_start: false,
+            outputs: vec![f64::NAN; n_out],
+        };
+        if let Some(first) = g.first() {
+            if first.outputs[d.output] <= d.limit {
+                point.required = first.values[d.along];
+                point.at_grid_start = true;
+                point.outputs = first.outputs.clone();
+            } else if let Some(i) = (0..g.len().saturating_sub(1))
+                .find(|&i| g[i].outputs[d.output] > d.limit && g[i + 1].outputs[d.output] <= d.limit)
+            {
+                let (a, b) = (g[i], g[i + 1]);
+                let w = (d.limit - a.outputs[d.output]) / (b.outputs[d.output] - a.outputs[d.output]);
+                point.required = a.values[d.along] + w * (b.values[d.along] - a.values[d.along]);
+                point.outputs = (0..n_out)
+                    .map(|k| a.outputs[k] + w * (b.outputs[k] - a.outputs[k]))
+                    .collect();
+            }
+        }
+        out.push(point);
+    }
+    out
 }
 
 impl Study {
@@ -185,7 +277,7 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
         .ok_or_else(|| err(path, "study", "missing [study] table"))?;
     for k in study.keys() {
         if ![
-            "circuit", "method", "outputs", "samples", "seed", "threads", "fixed",
+            "circuit", "method", "outputs", "samples", "seed", "threads", "fixed", "design",
         ]
         .contains(&k.as_str())
         {
@@ -365,6 +457,53 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
             ))
         }
     };
+    let design = match study.get("design") {
+        None => None,
+        Some(toml::Value::Table(t)) => {
+            let place = "study.design";
+            if method != Method::Grid {
+                return Err(err(path, place, "a design point needs method = \"grid\""));
+            }
+            let get = |k: &str| {
+                t.get(k)
+                    .and_then(|v| v.as_str())
+                    .ok_or_else(|| err(path, &format!("{place}.{k}"), "missing"))
+            };
+            let along_name = get("along")?;
+            let along = parameters
+                .iter()
+                .position(|p| p.name == along_name)
+                .ok_or_else(|| {
+                    err(
+                        path,
+                        &format!("{place}.along"),
+                        format!("'{along_name}' is not a [[parameter]] of the study"),
+                    )
+                })?;
+            let out_name = get("output")?;
+            let output = outputs
+                .iter()
+                .position(|o| o.label() == out_name)
+                .ok_or_else(|| {
+                    err(
+                        path,
+                        &format!("{place}.output"),
+                        format!("'{out_name}' is not one of the study's outputs"),
+                    )
+                })?;
+            let limit = t
+                .get("limit")
+                .and_then(num)
+                .ok_or_else(|| err(path, &format!("{place}.limit"), "missing (a number)"))?;
+            for k in t.keys() {
+                if !["along", "output", "limit"].contains(&k.as_str()) {
+                    return Err(err(path, &format!("{place}.{k}"), "unknown field"));
+                }
+            }
+            Some(Design { along, output, limit })
+        }
+        Some(_) => return Err(err(path, "study.design", "expected a table")),
+    };
     let mut nominal: BTreeMap<String, f64> = parameters.iter().flat_map(|p| p.overrides(p.nominal)).collect();
     nominal.extend(fixed.iter().map(|(k, v)| (k.clone(), *v)));
     let c = circuit::parse(&text, &circuit_path, &nominal)?;
@@ -396,6 +535,7 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
         seed,
         threads,
         fixed,
+        design,
     })
 }
 
@@ -566,6 +706,82 @@ pub fn write(out: &Path, study: &Study, runs: &[StudyRun]) -> Result<Vec<PathBuf
             files.extend(written);
         }
     }
+    let design = design_points(study, runs);
+    if let Some(d) = &study.design {
+        let others: Vec<&Parameter> = study
+            .parameters
+            .iter()
+            .enumerate()
+            .filter(|(k, _)| *k != d.along)
+            .map(|(_, p)| p)
+            .collect();
+        let along = &study.parameters[d.along].name;
+        let mut text = String::new();
+        for p in &others {
+            text += &format!("{},", p.name);
+        }
+        text += &format!("required {along},at_grid_start");
+        for o in &study.outputs {
+            text += &format!(",{}", o.label());
+        }
+        text += "\n";
+        for pt in &design {
+            for v in &pt.others {
+                text += &format!("{v:.10e},");
+            }
+            text += &format!("{:.10e},{}", pt.required, pt.at_grid_start);
+            for v in &pt.outputs {
+                text += &format!(",{v:.10e}");
+            }
+            text += "\n";
+        }
+        let f = out.join("design.csv");
+        crate::io::write_string_atomic(&f, &text).map_err(|e| format!("{}: {e}", f.display()))?;
+        files.push(f);
+        if let Some(x) = others.first() {
+            let xs = |vals: &dyn Fn(&DesignPoint) -> f64| -> Vec<(f64, f64)> {
+                let mut v: Vec<(f64, f64)> = design
+                    .iter()
+                    .map(|pt| (pt.others[0], vals(pt)))
+                    .filter(|p| p.1.is_finite())
+                    .collect();
+                v.sort_by(|a, b| a.0.total_cmp(&b.0));
+                v
+            };
+            let limit_label = format!("{} <= {}", study.outputs[d.output].label(), d.limit);
+            let mut charts = vec![(
+                "design_required".to_string(),
+                format!("Smallest {along} with {limit_label}"),
+                along.clone(),
+                xs(&|pt: &DesignPoint| pt.required),
+            )];
+            for (k, o) in study.outputs.iter().enumerate() {
+                if k != d.output {
+                    charts.push((
+                        format!("design_output_{k}"),
+                        format!("{} at the design point ({limit_label})", o.label()),
+                        o.label(),
+                        xs(&|pt: &DesignPoint| pt.outputs[k]),
+                    ));
+                }
+            }
+            for (name, title, y_label, points) in charts {
+                let chart = crate::plot::LineChart {
+                    title,
+                    x_label: x.name.clone(),
+                    y_label: y_label.clone(),
+                    series: vec![crate::plot::Series {
+                        label: y_label,
+                        points,
+                        markers: false,
+                        color: None,
+                    }],
+                    log_x: false,
+                };
+                files.extend(chart.write(&out.join(name)).map_err(|e| e.to_string())?);
+            }
+        }
+    }
     let json = out.join("sweep.json");
     let body = serde_json::json!({
         "study": study.file.display().to_string(),
@@ -574,6 +790,9 @@ pub fn write(out: &Path, study: &Study, runs: &[StudyRun]) -> Result<Vec<PathBuf
         "failed": runs.iter().filter(|r| r.error.is_some()).count(),
         "worst_energy_residual_relative": runs.iter().map(|r| r.energy_residual_relative).fold(0.0, f64::max),
         "sensitivities": sensitivities,
+        "design": design.iter().map(|pt| serde_json::json!({
+            "others": pt.others, "required": pt.required, "at_grid_start": pt.at_grid_start, "outputs": pt.outputs,
+        })).collect::<Vec<_>>(),
     });
     crate::io::write_string_atomic(
         &json,
@@ -582,4 +801,89 @@ pub fn write(out: &Path, study: &Study, runs: &[StudyRun]) -> Result<Vec<PathBuf
     .map_err(|e| format!("{}: {e}", json.display()))?;
     files.push(json);
     Ok(files)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parameter(name: &str, values: &[f64]) -> Parameter {
+        Parameter {
+            name: name.into(),
+            nominal: values[0],
+            low: values[0],
+            high: values[values.len() - 1],
+            values: values.to_vec(),
+            also: Vec::new(),
+        }
+    }
+
+    /// Exact: with outputs linear in the searched parameter between grid values, the design
+    /// point is where the line crosses the limit, and the other outputs follow the same weight.
+    #[test]
+    fn design_points_interpolate_where_the_output_crosses_its_limit() {
+        let study = Study {
+            file: "s.toml".into(),
+            circuit: "c.toml".into(),
+            method: Method::Grid,
+            parameters: vec![
+                parameter("size", &[0.5, 1.0, 2.0]),
+                parameter("amb", &[280.0, 300.0]),
+            ],
+            outputs: vec![
+                OutputSpec {
+                    column: "hot".into(),
+                    stat: "metric".into(),
+                },
+                OutputSpec {
+                    column: "power".into(),
+                    stat: "metric".into(),
+                },
+            ],
+            samples: 0,
+            seed: 1,
+            threads: 1,
+            fixed: BTreeMap::new(),
+            design: Some(Design {
+                along: 0,
+                output: 0,
+                limit: 350.0,
+            }),
+        };
+        let run = |size: f64, amb: f64, hot: f64, power: f64| StudyRun {
+            values: vec![size, amb],
+            outputs: vec![hot, power],
+            energy_residual_relative: 0.0,
+            wall_time_s: 0.0,
+            error: None,
+        };
+        let runs = vec![
+            // 280 K: already below the limit at the smallest size
+            run(0.5, 280.0, 340.0, 1000.0),
+            run(1.0, 280.0, 330.0, 1200.0),
+            run(2.0, 280.0, 320.0, 1300.0),
+            // 300 K: crosses between 1.0 (360 K) and 2.0 (340 K): size 1.5, power halfway
+            run(0.5, 300.0, 380.0, 900.0),
+            run(2.0, 300.0, 340.0, 1500.0),
+            run(1.0, 300.0, 360.0, 1100.0),
+        ];
+        let pts = design_points(&study, &runs);
+        assert_eq!(pts.len(), 2);
+        assert_eq!(pts[0].others, vec![280.0]);
+        assert!(pts[0].at_grid_start && pts[0].required == 0.5);
+        assert_eq!(pts[1].others, vec![300.0]);
+        assert!(!pts[1].at_grid_start);
+        assert!((pts[1].required - 1.5).abs() < 1e-12, "{}", pts[1].required);
+        assert!((pts[1].outputs[1] - 1300.0).abs() < 1e-9);
+        // a limit no grid value meets: NaN, not an extrapolation
+        let strict = Study {
+            design: Some(Design {
+                along: 0,
+                output: 0,
+                limit: 300.0,
+            }),
+            ..study
+        };
+        assert!(design_points(&strict, &runs).iter().all(|p| p.required.is_nan()));
+    }
 }
