@@ -936,6 +936,7 @@ impl LumpFileExpansion<'_> {
                             flow_area_m2: g("flow_area_m2").unwrap_or(std::f64::consts::PI * d * d / 4.0),
                             wetted_area_m2: Source::Value(tie.area_m2),
                             natural_height_m: None,
+                            series_conductance_w_per_k: None,
                         }
                     }
                 };
@@ -1841,6 +1842,7 @@ fn read_signal(
                 values,
                 interpolation,
                 period_s,
+                hint: Default::default(),
             }
         }
         "csv" => {
@@ -1861,6 +1863,7 @@ fn read_signal(
                 values: values.values.clone(),
                 interpolation,
                 period_s: f.opt("period_s", Dimension::TIME)?,
+                hint: Default::default(),
             }
         }
         "sine" => SignalKind::Sine {
@@ -2164,6 +2167,8 @@ fn read_component(
                         .unwrap_or(std::f64::consts::PI * d * d / 4.0),
                     wetted_area_m2: f.positive_source("wetted_area_m2", Dimension::AREA, names)?,
                     natural_height_m: f.opt("natural_convection_height_m", Dimension::LENGTH)?,
+                    series_conductance_w_per_k: f
+                        .opt("series_conductance_w_per_k", Dimension::CONDUCTANCE)?,
                 }
             };
             Box::new(Tie {

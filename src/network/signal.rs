@@ -78,6 +78,9 @@ pub enum SignalKind {
         interpolation: Interpolation,
         /// Repeat with this period (s).
         period_s: Option<f64>,
+        /// The interval of the last lookup (a 100 Hz trace is read at nearby times over and
+        /// over: the next lookup tries it and its successor before a binary search).
+        hint: std::cell::Cell<usize>,
     },
     /// Sine wave.
     Sine {
@@ -332,7 +335,8 @@ impl Signal {
                 values,
                 interpolation,
                 period_s,
-            } => table_value(time_s, values, *interpolation, *period_s, t).0,
+                hint,
+            } => table_value_hinted(time_s, values, *interpolation, *period_s, t, hint).0,
             SignalKind::Sine {
                 offset,
                 amplitude,
@@ -410,7 +414,8 @@ impl Signal {
                 values,
                 interpolation,
                 period_s,
-            } => table_value(time_s, values, *interpolation, *period_s, t).1,
+                hint,
+            } => table_value_hinted(time_s, values, *interpolation, *period_s, t, hint).1,
             SignalKind::Sine {
                 amplitude,
                 period_s,
@@ -514,6 +519,7 @@ impl Signal {
                 values,
                 interpolation: Interpolation::Linear,
                 period_s: None,
+                ..
             } if time_s.len() >= 2 => central_slope(time_s, values, t),
             _ => self.slope(t, all),
         }
@@ -779,6 +785,18 @@ pub fn table_value(
     period: Option<f64>,
     t: f64,
 ) -> (f64, f64) {
+    table_value_hinted(time, values, interp, period, t, &std::cell::Cell::new(0))
+}
+
+/// [`table_value`] starting from the interval `hint` of an earlier lookup (updated).
+pub fn table_value_hinted(
+    time: &[f64],
+    values: &[f64],
+    interp: Interpolation,
+    period: Option<f64>,
+    t: f64,
+    hint: &std::cell::Cell<usize>,
+) -> (f64, f64) {
     let n = time.len();
     if n == 0 {
         return (0.0, 0.0);
@@ -793,11 +811,19 @@ pub fn table_value(
     if t >= time[n - 1] {
         return (values[n - 1], 0.0);
     }
-    // last index with time[i] <= t
-    let i = match time.binary_search_by(|x| x.partial_cmp(&t).unwrap_or(std::cmp::Ordering::Less)) {
-        Ok(i) => i,
-        Err(i) => i - 1,
+    // last index with time[i] <= t: the hinted interval or its successor, else a binary search
+    let h = hint.get();
+    let i = if h + 1 < n && time[h] <= t && t < time[h + 1] {
+        h
+    } else if h + 2 < n && time[h + 1] <= t && t < time[h + 2] {
+        h + 1
+    } else {
+        match time.binary_search_by(|x| x.partial_cmp(&t).unwrap_or(std::cmp::Ordering::Less)) {
+            Ok(i) => i,
+            Err(i) => i - 1,
+        }
     };
+    hint.set(i);
     if i + 1 >= n {
         return (values[n - 1], 0.0);
     }

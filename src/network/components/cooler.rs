@@ -73,7 +73,10 @@ impl Component for Cooler {
         };
         let q_rej = kk * (t_in - t_air);
         ctx.heat(Port::Fluid(self.lump), self.air, q_rej);
-        ctx.output(&[q_rej, k, q]);
+        // what [E §4.7] measures: the flow times the oil's temperature drop across the cooler
+        // (inlet sensor, outlet = the cooler lump); it differs from q_rej by the lump's storage
+        let q_measured = cap * (t_in - st.t);
+        ctx.output(&[q_rej, k, q, q_measured]);
         Ok(())
     }
     fn outputs(&self) -> Vec<String> {
@@ -81,6 +84,7 @@ impl Component for Cooler {
             "heat_rejected_w".into(),
             "conductance_w_per_k".into(),
             "flow_m3_per_s".into(),
+            "measured_style_power_w".into(),
         ]
     }
 }

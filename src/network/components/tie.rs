@@ -11,7 +11,9 @@
 //! `natural_convection_height_m` the film has the floor of PHYSICS.md 2.3 (ii) for volumes that
 //! are not pipes: `h = (h_forced³ + h_nat³)^⅓`, h_nat from the Churchill–Chu vertical plate with
 //! oil properties and ΔT = |T_oil − T_wall|. The wetted area may be a signal (a chamber whose
-//! wall length moves with the piston). A film
+//! wall length moves with the piston). `series_conductance_w_per_k` puts a conduction in series
+//! with the film (`UA = 1/(1/(hA) + 1/G)`), so a passage wall needs no algebraic node of its own
+//! (the natural-convection ΔT is then taken to the node beyond it). A film
 //! is counted once: a tie either uses a lump file's film or this correlation, never both.
 
 use crate::network::bdf::EvalError;
@@ -37,6 +39,10 @@ pub enum TieLaw {
         /// Height (m) of the natural-convection floor `Nu ≥ Nu_nat` (PHYSICS.md 2.3 (ii)) for
         /// volumes that are not pipes with a through-flow (pump housings, chambers, tanks).
         natural_height_m: Option<f64>,
+        /// A conductance in series with the film (W/K), e.g. the conduction from a drilled
+        /// passage's wall into its block: `UA = 1/(1/(h A) + 1/G)`, without an algebraic wall
+        /// node between them.
+        series_conductance_w_per_k: Option<f64>,
     },
 }
 
@@ -64,6 +70,7 @@ impl Tie {
                 flow_area_m2,
                 wetted_area_m2,
                 natural_height_m,
+                series_conductance_w_per_k,
             } => {
                 let st = ctx.fluid[self.lump];
                 let mu = ctx.props.viscosity(st.p, st.t);
@@ -92,7 +99,11 @@ impl Tie {
                     let h_nat = super::convection::nu_vertical_plate(ra, pr) * k / l;
                     h = (h.powi(3) + h_nat.powi(3)).cbrt();
                 }
-                Ok(h * super::value(*wetted_area_m2, ctx.signals))
+                let ua = h * super::value(*wetted_area_m2, ctx.signals);
+                Ok(match series_conductance_w_per_k {
+                    Some(g) => ua * g / (ua + g),
+                    None => ua,
+                })
             }
         }
     }
