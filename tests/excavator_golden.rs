@@ -13,6 +13,8 @@
 //! (0.05 K, 30 Pa): an integrator change passes, a physics change (a film, a loss, a volume)
 //! does not.
 
+mod common;
+
 use lumpkit::network::circuit;
 use lumpkit::network::run::run;
 use std::path::Path;
@@ -64,22 +66,9 @@ fn the_excavator_golden_run_reproduces_its_recorded_values_and_the_physics_check
         "mass residual {}",
         r.ledger.mass_residual_relative
     );
+    let misses = common::golden_misses(&r, GOLDEN, 0.05, 30.0);
+    assert!(misses.is_empty(), "{}", misses.join("\n"));
     let col = |name: &str| r.column(name).unwrap_or_else(|| panic!("no column {name}"));
-    let at = |name: &str, t: f64| {
-        r.rows
-            .iter()
-            .find(|row| (row[0] - t).abs() < 1e-9)
-            .unwrap_or_else(|| panic!("no row at {t} s"))[col(name)]
-    };
-    let mut failures = Vec::new();
-    for &(name, t, golden) in GOLDEN {
-        let tol = if name.ends_with("_pa") { 30.0 } else { 0.05 };
-        let v = at(name, t);
-        if (v - golden).abs() > tol {
-            failures.push(format!("{name} at {t} s: {v} against {golden} (tolerance {tol})"));
-        }
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
 
     let two_pi = 2.0 * std::f64::consts::PI;
     // V6 (PHYSICS.md, [E §4.5, Eq 25]): Q_cp = 14.1 cc/rev x 2500 rpm x 0.943 = 5.54e-4 m³/s (0.1 %);

@@ -13,6 +13,8 @@
 //! integrator change passes, a physics change (a film, a mass, a loss share) does not. The
 //! two power circuits are identical, so side a and side b must agree to round-off.
 
+mod common;
+
 use lumpkit::network::circuit;
 use lumpkit::network::run::run;
 use std::path::Path;
@@ -49,22 +51,9 @@ fn the_tvc_golden_run_reproduces_its_recorded_values() {
         "energy residual {}",
         r.ledger.energy_residual_relative
     );
+    let misses = common::golden_misses(&r, GOLDEN, 0.05, 1e4);
+    assert!(misses.is_empty(), "{}", misses.join("\n"));
     let col = |name: &str| r.column(name).unwrap_or_else(|| panic!("no column {name}"));
-    let at = |name: &str, t: f64| {
-        r.rows
-            .iter()
-            .find(|row| (row[0] - t).abs() < 1e-9)
-            .unwrap_or_else(|| panic!("no row at {t} s"))[col(name)]
-    };
-    let mut failures = Vec::new();
-    for &(name, t, golden) in GOLDEN {
-        let tol = if name.ends_with("_pa") { 1e4 } else { 0.05 };
-        let v = at(name, t);
-        if (v - golden).abs() > tol {
-            failures.push(format!("{name} at {t} s: {v} against {golden} (tolerance {tol})"));
-        }
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
     // The two power circuits are identical and see the same cone, purge and TPA: they agree to
     // round-off until the first circulation pump runs. Pump 2 (circuit b) lags pump 1 by 180 s,
     // so from then on they differ, and must (the lag is real).

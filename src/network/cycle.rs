@@ -60,36 +60,9 @@ pub fn current_format(csv: &Path) -> bool {
     first.contains(&format!("(format {FORMAT})"))
 }
 
-/// A bad cycle spec: names the file and the field.
-#[derive(Debug, thiserror::Error)]
-pub enum CycleError {
-    /// Cannot read or write.
-    #[error("{file}: {source}")]
-    Io {
-        /// File.
-        file: PathBuf,
-        /// Cause.
-        source: std::io::Error,
-    },
-    /// TOML syntax.
-    #[error("{file}: {message}")]
-    Parse {
-        /// File.
-        file: PathBuf,
-        /// Message.
-        message: String,
-    },
-    /// A bad field or an impossible cycle.
-    #[error("{file}: {place}: {message}")]
-    Field {
-        /// File.
-        file: PathBuf,
-        /// Where.
-        place: String,
-        /// What is wrong.
-        message: String,
-    },
-}
+/// A bad cycle spec or a write failure: names the file and the field (the input-file error of
+/// [`crate::io`]).
+pub type CycleError = crate::io::FileError;
 
 /// What an actuator is.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -225,12 +198,12 @@ impl Reader<'_> {
     fn err(&self, key: &str, message: impl Into<String>) -> CycleError {
         CycleError::Field {
             file: self.file.into(),
-            place: if key.is_empty() {
+            field: if key.is_empty() {
                 self.place.clone()
             } else {
                 format!("{}.{key}", self.place)
             },
-            message: message.into(),
+            why: message.into(),
         }
     }
     fn opt(&self, key: &str, dim: Dimension) -> Result<Option<f64>, CycleError> {
@@ -662,8 +635,8 @@ impl CycleSpec {
             self.sample(&tl, t, &mut row)
                 .map_err(|message| CycleError::Field {
                     file: self.file.clone(),
-                    place: "phase".into(),
-                    message,
+                    field: "phase".into(),
+                    why: message,
                 })?;
         }
         let bar: Vec<bool> = cols.iter().map(|c| c.ends_with("[bar]")).collect();
@@ -703,9 +676,10 @@ impl CycleSpec {
             }
             Ok(())
         })
-        .map_err(|source| CycleError::Io {
+        .map_err(|source| CycleError::Field {
             file: out.into(),
-            source,
+            field: "(writing the cycle)".into(),
+            why: source.to_string(),
         })?;
         Ok((n, tl.cycles))
     }

@@ -131,3 +131,31 @@ pub fn box_mesh(n: [usize; 3], l: [f64; 3]) -> Mesh {
     m.validate().expect("box mesh is valid");
     m
 }
+
+/// The recorded values of a golden run that its result misses: `(column, time in s, value)`,
+/// tolerance `tol_pa` for columns in Pa and `tol` otherwise; one line per miss. Panics if a
+/// column or an output time is missing (the circuit changed shape, not value).
+pub fn golden_misses(
+    r: &lumpkit::network::run::RunResult,
+    golden: &[(&str, f64, f64)],
+    tol: f64,
+    tol_pa: f64,
+) -> Vec<String> {
+    let mut misses = Vec::new();
+    for &(name, t, expected) in golden {
+        let k = r.column(name).unwrap_or_else(|| panic!("no column {name}"));
+        let row = r
+            .rows
+            .iter()
+            .find(|row| (row[0] - t).abs() < 1e-9)
+            .unwrap_or_else(|| panic!("no row at {t} s"));
+        let tol = if name.ends_with("_pa") { tol_pa } else { tol };
+        if (row[k] - expected).abs() > tol {
+            misses.push(format!(
+                "{name} at {t} s: {} against {expected} (tolerance {tol})",
+                row[k]
+            ));
+        }
+    }
+    misses
+}

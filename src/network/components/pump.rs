@@ -268,44 +268,35 @@ impl Component for Pump {
             ctx.flow(r, self.inlet, rho_r * s_pos * q_s);
             ctx.flow(r, self.outlet, rho_r * s_neg * q_s);
         }
-        if let (Some(body), Some(case)) = (self.body, self.case) {
+        // flows, and the leakage throttling loss l_v (W)
+        let l_v = if let (Some(body), Some(case)) = (self.body, self.case) {
             let rho = cv1.rho;
             ctx.flow(self.inlet, body, rho * (q_geo + s_neg * q_s));
             ctx.flow(body, self.outlet, rho * (q_geo - s_pos * q_s));
             ctx.flow(body, case, rho * q_s);
-            let l_v = q_s * (cv1.p - ctx.fluid[case].p).max(0.0);
-            let f = self.case_heat.fraction(l_v, l_m);
-            ctx.shaft_work(body, p_ideal + l_m - f * l_m);
-            ctx.shaft_work(case, f * l_m);
-            ctx.output(&[
-                q_geo,
-                q_s,
-                p_ideal + l_m,
-                l_m,
-                l_v,
-                (m_ideal + m_loss * w.signum()),
-            ]);
-            return Ok(());
-        }
-        ctx.flow(self.inlet, self.outlet, rho_up * q_geo);
-        // leakage from the high-pressure side (DC pumps are over-centre, PHYSICS.md 4.1)
-        let (high, low_p) = if out.p >= inl.p {
-            (self.outlet, inl.p)
+            q_s * (cv1.p - ctx.fluid[case].p).max(0.0)
         } else {
-            (self.inlet, out.p)
+            ctx.flow(self.inlet, self.outlet, rho_up * q_geo);
+            // leakage from the high-pressure side (DC pumps are over-centre, PHYSICS.md 4.1)
+            let (high, low_p) = if out.p >= inl.p {
+                (self.outlet, inl.p)
+            } else {
+                (self.inlet, out.p)
+            };
+            let leak_to = self.case.unwrap_or(if high == self.outlet {
+                self.inlet
+            } else {
+                self.outlet
+            });
+            let rho_h = ctx.fluid[high].rho;
+            ctx.flow(high, leak_to, rho_h * q_s);
+            let p_case = self.case.map_or(low_p, |c| ctx.fluid[c].p);
+            q_s * (ctx.fluid[high].p - p_case).max(0.0)
         };
-        let leak_to = self.case.unwrap_or(if high == self.outlet {
-            self.inlet
-        } else {
-            self.outlet
-        });
-        let rho_h = ctx.fluid[high].rho;
-        ctx.flow(high, leak_to, rho_h * q_s);
-        let p_case = self.case.map_or(low_p, |c| ctx.fluid[c].p);
-        let l_v = q_s * (ctx.fluid[high].p - p_case).max(0.0);
+        // shaft power to CV I (the body, else the outlet), the loss share to the case
         let f = self.case_heat.fraction(l_v, l_m);
         let to_case = if self.case.is_some() { f * l_m } else { 0.0 };
-        ctx.shaft_work(self.outlet, p_ideal + l_m - to_case);
+        ctx.shaft_work(self.body.unwrap_or(self.outlet), p_ideal + l_m - to_case);
         if let Some(c) = self.case {
             ctx.shaft_work(c, to_case);
         }
