@@ -15,7 +15,7 @@
 //! - [`spec`]: the TOML specification of a `lumpkit solve` case.
 //! - [`pipeline`]: the `lumpkit pipeline` job: its steps, results and report.
 //! - [`units`]: unit parsing at the edges (SI inside).
-//! - [`io`], [`plot`]: file formats and plots, kept at the edges.
+//! - [`io`], [`plot`]: file formats and plots, kept at the edges; [`rng`]: the seeded generator.
 //!
 //! Sign convention, once for the whole crate: a heat flow is positive **into** the body or
 //! control volume it belongs to (PHYSICS.md 0.3, 7.1).
@@ -38,6 +38,7 @@ pub mod optim;
 pub mod pipeline;
 pub mod plot;
 pub mod reduce;
+pub mod rng;
 pub mod spec;
 pub mod units;
 

@@ -41,6 +41,7 @@
 //! engine speed, scaled with the square of the engine speed, and the fan turns at
 //! `fan_speed_rad_per_s` times the engine-speed ratio (fan torque ∝ ω², PHYSICS.md 4.2).
 
+use crate::rng::SplitMix64;
 use crate::units::{self, Dimension};
 use std::path::{Path, PathBuf};
 
@@ -791,23 +792,6 @@ impl Timeline {
             thirds: (acc, cru, brk),
             phase: s.phase.clone(),
         }
-    }
-}
-
-/// SplitMix64 (Steele, Lea, Flood 2014): a small, well-mixed, seedable generator.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    /// Uniform in [−1, 1).
-    fn symmetric(&mut self) -> f64 {
-        (self.next() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
     }
 }
 

@@ -539,16 +539,6 @@ pub fn load(path: &Path) -> Result<Study, CircuitError> {
     })
 }
 
-/// SplitMix64 uniform in [0, 1).
-fn uniform(state: &mut u64) -> f64 {
-    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut z = *state;
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    (z >> 11) as f64 / (1u64 << 53) as f64
-}
-
 /// The parameter sets of a study, in run order.
 pub fn design(study: &Study) -> Vec<Vec<f64>> {
     let nominal: Vec<f64> = study.parameters.iter().map(|p| p.nominal).collect();
@@ -580,13 +570,13 @@ pub fn design(study: &Study) -> Vec<Vec<f64>> {
             sets
         }
         Method::MonteCarlo => {
-            let mut state = study.seed;
+            let mut rng = crate::rng::SplitMix64(study.seed);
             (0..study.samples)
                 .map(|_| {
                     study
                         .parameters
                         .iter()
-                        .map(|p| p.low + (p.high - p.low) * uniform(&mut state))
+                        .map(|p| p.low + (p.high - p.low) * rng.uniform())
                         .collect()
                 })
                 .collect()

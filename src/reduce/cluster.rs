@@ -34,19 +34,7 @@ pub struct FieldData {
     pub conduction: Vec<(u32, u32, f64)>,
 }
 
-/// A small deterministic generator (splitmix64), so that reductions are reproducible.
-struct Rng(u64);
-
-impl Rng {
-    fn next(&mut self) -> f64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
-}
+use crate::rng::SplitMix64 as Rng;
 
 /// Weight of the first-moment features against the steady ones.
 const MOMENT_FEATURE_WEIGHT: f64 = 0.3;
@@ -119,7 +107,7 @@ pub fn kmeans(features: &[f64], d: usize, weights: &[f64], k: usize, seed: u64) 
     let wsum: f64 = weights.iter().sum();
     // k-means++: the first centre by weight, the next by weight x squared distance.
     let pick_by = |rng: &mut Rng, p: &[f64], total: f64| -> usize {
-        let mut u = rng.next() * total;
+        let mut u = rng.uniform() * total;
         for (i, &v) in p.iter().enumerate() {
             u -= v;
             if u <= 0.0 {
