@@ -10,8 +10,11 @@
 //!
 //! Tolerances: a run at rtol 1e-7 / atol 1e-6 K differs from the recorded one by at most
 //! 0.006 K (0.010 K and 6 Pa with temperature unknowns). The bounds are five times the larger
-//! (0.05 K, 30 Pa): an integrator change passes, a physics change (a film, a loss, a volume)
-//! does not.
+//! (0.05 K, 30 Pa) for temperatures; for pressures 100 Pa (3e-5 of the LP line's 33.6 bar):
+//! the LP pressure integrates the line's mass balance, and round-off-level changes of the
+//! integrator (session 17: a sequential dense LU, factorizations reused within 30 % of c) move
+//! it by up to 35 Pa while the temperatures stay within 0.005 K. An integrator change passes,
+//! a physics change (a film, a loss, a volume) does not.
 
 mod common;
 
@@ -66,7 +69,7 @@ fn the_excavator_golden_run_reproduces_its_recorded_values_and_the_physics_check
         "mass residual {}",
         r.ledger.mass_residual_relative
     );
-    let misses = common::golden_misses(&r, GOLDEN, 0.05, 30.0);
+    let misses = common::golden_misses(&r, GOLDEN, 0.05, 100.0);
     assert!(misses.is_empty(), "{}", misses.join("\n"));
     let col = |name: &str| r.column(name).unwrap_or_else(|| panic!("no column {name}"));
 

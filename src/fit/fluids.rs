@@ -102,9 +102,23 @@ pub struct Fluid {
     alpha: f64,
     conductivity: Option<(f64, f64, f64)>,
     viscosity: Option<Viscosity>,
+    /// A viscosity table on the Walther scales, `(log10 T, log10 log10(ν + 0.7))` per point,
+    /// computed once (the simulator asks for viscosities millions of times).
+    walther_table: Option<(Vec<f64>, Vec<f64>)>,
     bulk_modulus: Option<f64>,
     vapour_pressure: Option<f64>,
     allowed_temperature: Option<[f64; 2]>,
+}
+
+/// The Walther scales of a viscosity table (see [`Fluid::viscosity`]).
+fn walther_table(v: Option<&Viscosity>) -> Option<(Vec<f64>, Vec<f64>)> {
+    match v? {
+        Viscosity::Table { temperature_k, cst } => Some((
+            temperature_k.iter().map(|t| t.log10()).collect(),
+            cst.iter().map(|v| (v + 0.7).log10().log10()).collect(),
+        )),
+        _ => None,
+    }
 }
 
 impl Fluid {
@@ -146,6 +160,7 @@ impl Fluid {
                 )
             }),
             viscosity: r.viscosity.clone(),
+            walther_table: walther_table(r.viscosity.as_ref()),
             bulk_modulus: r.bulk_modulus_pa,
             vapour_pressure: r.vapour_pressure_pa,
             allowed_temperature: r.allowed_temperature_k,
@@ -167,6 +182,7 @@ impl Fluid {
             alpha: 0.0,
             conductivity: None,
             viscosity: None,
+            walther_table: None,
             bulk_modulus: None,
             vapour_pressure: None,
             allowed_temperature: None,
@@ -242,10 +258,9 @@ impl Fluid {
                 );
             }
             Viscosity::Walther { a, b } => walther(*a, *b),
-            Viscosity::Table { temperature_k, cst } => {
+            Viscosity::Table { .. } => {
                 // Piecewise Walther: log10 log10(ν + 0.7) linear in log10 T between points.
-                let w: Vec<f64> = cst.iter().map(|v| (v + 0.7).log10().log10()).collect();
-                let x: Vec<f64> = temperature_k.iter().map(|t| t.log10()).collect();
+                let (x, w) = self.walther_table.as_ref()?;
                 let n = x.len();
                 if n < 2 {
                     return None;

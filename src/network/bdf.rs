@@ -35,6 +35,8 @@ pub const MAX_ORDER: usize = 5;
 const NEWTON_MAX_ITER: usize = 4;
 const MIN_FACTOR: f64 = 0.2;
 const MAX_FACTOR: f64 = 10.0;
+/// Largest relative change of `c = h/α` a factorization of `M − cJ` is reused for.
+const MAX_FACTOR_C_CHANGE: f64 = 0.3;
 /// Above this size the Newton matrix is factored as a sparse matrix.
 const DENSE_LIMIT: usize = 160;
 /// Largest finite-difference increment of a Jacobian column, as a share of the unknown's error
@@ -188,8 +190,63 @@ pub enum StepError {
 }
 
 enum Factor {
-    Dense(faer::linalg::solvers::PartialPivLu<f64>),
-    Sparse(SparseLu<usize, f64>),
+    Dense(DenseLu),
+    Sparse(Box<SparseLu<usize, f64>>),
+}
+
+/// A dense LU with partial pivoting, factored and solved on the calling thread: at the sizes
+/// of a lumped network (about a hundred unknowns) faer's default all-core parallelism spent a
+/// fifth of the excavator's run in thread hand-offs (`sched_yield`), and a sweep's runs, one
+/// per core, would contend for the same pool.
+struct DenseLu {
+    /// `L` (strictly lower, unit diagonal implied) and `U` (upper) in one matrix.
+    lu: Mat<f64>,
+    perm: Vec<usize>,
+    perm_inv: Vec<usize>,
+}
+
+impl DenseLu {
+    fn new(mut a: Mat<f64>) -> Self {
+        use faer::linalg::lu::partial_pivoting::factor;
+        let n = a.nrows();
+        let mut perm = vec![0usize; n];
+        let mut perm_inv = vec![0usize; n];
+        let req = factor::lu_in_place_scratch::<usize, f64>(n, n, faer::Par::Seq, Default::default());
+        let mut scratch = faer::dyn_stack::MemBuffer::new(req);
+        factor::lu_in_place(
+            a.as_mut(),
+            &mut perm,
+            &mut perm_inv,
+            faer::Par::Seq,
+            faer::dyn_stack::MemStack::new(&mut scratch),
+            Default::default(),
+        );
+        Self {
+            lu: a,
+            perm,
+            perm_inv,
+        }
+    }
+
+    fn solve_in_place(&self, b: faer::MatMut<'_, f64>) {
+        use faer::linalg::lu::partial_pivoting::solve;
+        let n = self.perm.len();
+        let perm = faer::perm::PermRef::new_checked(&self.perm, &self.perm_inv, n);
+        let mut scratch = faer::dyn_stack::MemBuffer::new(solve::solve_in_place_scratch::<usize, f64>(
+            n,
+            1,
+            faer::Par::Seq,
+        ));
+        // `solve_in_place` reads only the strict lower part of its `L` and the upper of its `U`
+        solve::solve_in_place(
+            self.lu.as_ref(),
+            self.lu.as_ref(),
+            perm,
+            b,
+            faer::Par::Seq,
+            faer::dyn_stack::MemStack::new(&mut scratch),
+        );
+    }
 }
 
 struct Jacobian {
@@ -942,7 +999,7 @@ impl Bdf {
             }
             let mat = SparseColMatRef::new(smat.as_ref(), &vals);
             match SparseLu::try_new_with_symbolic(sym.clone(), mat) {
-                Ok(lu) => Factor::Sparse(lu),
+                Ok(lu) => Factor::Sparse(Box::new(lu)),
                 Err(_) => return Err(StepError::Singular { time_s: self.t }),
             }
         } else {
@@ -953,7 +1010,7 @@ impl Bdf {
                     a[(r, j)] = -c * jac.values[k] + jac.mass_in_basis(mass, r, j);
                 }
             }
-            Factor::Dense(a.partial_piv_lu())
+            Factor::Dense(DenseLu::new(a))
         };
         self.factor = Some(factor);
         self.factor_c = c;
@@ -962,17 +1019,11 @@ impl Bdf {
 
     fn solve(&self, rhs: &mut [f64]) {
         let n = rhs.len();
-        let mut b = Mat::<f64>::zeros(n, 1);
-        for i in 0..n {
-            b[(i, 0)] = rhs[i];
-        }
+        let b = faer::MatMut::from_column_major_slice_mut(rhs, n, 1);
         match self.factor.as_ref() {
-            Some(Factor::Dense(lu)) => lu.solve_in_place(b.as_mut()),
-            Some(Factor::Sparse(lu)) => lu.solve_in_place(b.as_mut()),
+            Some(Factor::Dense(lu)) => lu.solve_in_place(b),
+            Some(Factor::Sparse(lu)) => lu.solve_in_place(b),
             None => {}
-        }
-        for i in 0..n {
-            rhs[i] = b[(i, 0)];
         }
         // the matrix is M E − c J E: its solution is the change of the error coordinates
         self.jac.to_unknowns(rhs);
@@ -990,7 +1041,6 @@ impl Bdf {
             change_d(&mut self.d, self.order, f);
             self.h_abs = max_step;
             self.n_equal_steps = 0;
-            self.factor = None;
         }
         let mut work = std::mem::take(&mut self.work);
         let result = self.step_with(system, t_stop, &mass, newton_tol, min_step, &mut work);
@@ -1035,7 +1085,6 @@ impl Bdf {
                 let factor = (t_new - self.t) / self.h_abs;
                 change_d(&mut self.d, order, factor);
                 self.n_equal_steps = 0;
-                self.factor = None;
                 self.h_abs = t_new - self.t;
                 h = self.h_abs;
             }
@@ -1056,7 +1105,13 @@ impl Bdf {
                 other => Err(other),
             };
             loop {
-                if self.factor.is_none() || self.factor_c != c {
+                // a factorization serves while c stays within 30 % of the one it was made with
+                // (CVODE's rule): the simplified Newton iteration then contracts by at most
+                // 0.3/0.7 in the stiff components and exactly in the others. CVODE's scaling
+                // of the correction by 2/(1 + c/c_f) was tried: it made the non-stiff
+                // components converge linearly, and the sine test (circuit_features) drifted
+                // by 1.4e-4 K against its 3e-5 K bound; TVC mission 19.5 s against 20.8 s.
+                if self.factor.is_none() || (c / self.factor_c - 1.0).abs() > MAX_FACTOR_C_CHANGE {
                     if self.need_jacobian {
                         if let Err(e) = self.evaluate_jacobian(system, t_new, &y_pred[..n]) {
                             eval_failed = Some(jacobian_failed(e)?);
@@ -1194,7 +1249,6 @@ impl Bdf {
                 self.h_abs *= factor;
                 change_d(&mut self.d, self.order, factor);
                 self.n_equal_steps = 0;
-                self.factor = None;
                 continue;
             }
             // Accepted: quadratures by the same formula, then update the differences.
@@ -1260,7 +1314,6 @@ impl Bdf {
             self.h_abs *= factor;
             change_d(&mut self.d, self.order, factor);
             self.n_equal_steps = 0;
-            self.factor = None;
             return Ok(self.t);
         }
     }

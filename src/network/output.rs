@@ -103,6 +103,8 @@ pub fn summary_json(name: &str, r: &RunResult) -> Value {
         "rejected_steps": r.stats.rejected_steps,
         "jacobian_evaluations": r.stats.jacobian_evaluations,
         "rhs_evaluations": r.stats.rhs_evaluations,
+        "factorizations": r.stats.factorizations,
+        "newton_failures": r.stats.newton_failures,
         "restarts": r.stats.restarts,
         "real_time_factor": if r.wall_time_s > 0.0 { r.simulated_time_s / r.wall_time_s } else { f64::INFINITY },
         "error": r.error.as_ref().map(|e| e.to_string()),

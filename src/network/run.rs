@@ -137,6 +137,26 @@ impl RunResult {
     }
 }
 
+/// Runs faer on the calling thread while it lives (restoring the previous setting after): a
+/// network's Newton matrices (tens to thousands of unknowns, factored thousands of times) lose
+/// more to thread hand-offs than they gain from cores, and a sweep already runs one network
+/// per core.
+pub(crate) struct SequentialLinearAlgebra(faer::Par);
+
+impl SequentialLinearAlgebra {
+    pub(crate) fn new() -> Self {
+        let previous = faer::get_global_parallelism();
+        faer::set_global_parallelism(faer::Par::Seq);
+        Self(previous)
+    }
+}
+
+impl Drop for SequentialLinearAlgebra {
+    fn drop(&mut self) {
+        faer::set_global_parallelism(self.0);
+    }
+}
+
 fn snapshot(sys: &System, t: f64, y: &[f64]) -> Result<Snapshot, SimError> {
     let mut f = vec![0.0; sys.len()];
     let mut snap = Snapshot::default();
@@ -408,11 +428,14 @@ fn event_values(sys: &System, t: f64, y: &[f64]) -> Result<Vec<Option<f64>>, Sim
     {
         return Ok(vec![None; sys.signals.len()]);
     }
-    let snap = snapshot(sys, t, y)?;
+    let (fluid, thermal, signals) = sys.signal_snapshot(t, y).map_err(|e| SimError {
+        time_s: t,
+        message: e.message,
+    })?;
     let ctx = SignalContext {
-        signals: &snap.signals,
-        fluid: &snap.fluid,
-        thermal: &snap.thermal,
+        signals: &signals,
+        fluid: &fluid,
+        thermal: &thermal,
         all: &sys.signals,
     };
     Ok(sys.signals.iter().map(|s| s.event_function(&ctx)).collect())
@@ -428,6 +451,7 @@ fn next_breakpoint(sys: &System, t: f64) -> f64 {
 /// Run the network. On a failure the rows written so far are returned with the error.
 pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f64)) -> RunResult {
     let start = Instant::now();
+    let _sequential = SequentialLinearAlgebra::new();
     let t0 = settings.start_s;
     let t_end = settings.until_s;
     let columns = columns(sys);
@@ -673,14 +697,7 @@ fn locate(sys: &System, bdf: &Bdf, k: usize, t0: f64, t1: f64, buf: &mut [f64]) 
     let n = sys.len();
     let g = |t: f64, buf: &mut [f64]| -> Result<f64, SimError> {
         bdf.dense(t, buf);
-        let snap = snapshot(sys, t, &buf[..n])?;
-        let ctx = SignalContext {
-            signals: &snap.signals,
-            fluid: &snap.fluid,
-            thermal: &snap.thermal,
-            all: &sys.signals,
-        };
-        Ok(sys.signals[k].event_function(&ctx).unwrap_or(0.0))
+        Ok(event_values(sys, t, &buf[..n])?[k].unwrap_or(0.0))
     };
     let (mut a, mut b) = (t0, t1);
     let (mut ga, mut gb) = (g(a, buf)?, g(b, buf)?);

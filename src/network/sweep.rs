@@ -598,6 +598,8 @@ pub fn run_study(
     let results: Mutex<Vec<Option<StudyRun>>> = Mutex::new(vec![None; sets.len()]);
     let done = AtomicUsize::new(0);
     let progress = Mutex::new(&mut progress);
+    // one setting for all the runs (each run's own guard would restore it under the others)
+    let _sequential = super::run::SequentialLinearAlgebra::new();
     std::thread::scope(|scope| {
         for _ in 0..study.threads.min(sets.len()).max(1) {
             scope.spawn(|| loop {

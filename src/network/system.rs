@@ -730,6 +730,10 @@ struct ColumnScratch {
     touched_thermal: Vec<usize>,
 }
 
+/// Fluid node states, thermal node temperatures (K) and signal values: what
+/// [`System::signal_snapshot`] returns.
+pub type SignalSnapshot = (Vec<FluidState>, Vec<f64>, Vec<f64>);
+
 /// Everything one evaluation computed (for outputs and checks).
 #[derive(Debug, Clone, Default)]
 pub struct Snapshot {
@@ -1251,43 +1255,19 @@ impl System {
             .unwrap_or(f64::NAN)
     }
 
-    /// Evaluate everything at (t, y). `f` receives the derivatives (residuals for algebraic
-    /// unknowns); `outputs` (if given) the component outputs.
-    pub fn evaluate(
+    /// Steps 1-4 of [`System::evaluate`]: time-only signals, driven volumes, node properties,
+    /// then every signal with the node properties (what an event function sees).
+    fn nodes_and_signals(
         &self,
         t: f64,
         y: &[f64],
-        f: &mut [f64],
-        quad: Option<&mut [f64]>,
-        snapshot: Option<&mut Snapshot>,
+        fluid: &mut Vec<FluidState>,
+        thermal: &mut Vec<f64>,
+        signals: &mut Vec<f64>,
+        volumes: &mut Vec<(usize, f64, f64)>,
     ) -> Result<(), EvalError> {
-        let t = self
-            .frozen_time
-            .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
-        let props = &*self.props;
-        let mut scratch = self.scratch.borrow_mut();
-        let Scratch {
-            fluid,
-            thermal,
-            signals,
-            acc,
-            volumes,
-        } = &mut *scratch;
         let nf = self.fluid_nodes.len();
         let nt = self.thermal_nodes.len();
-        fluid.resize(nf, FluidState::default());
-        thermal.resize(nt, 0.0);
-        signals.resize(self.signals.len(), 0.0);
-        acc.mass.clear();
-        acc.mass.resize(nf, 0.0);
-        acc.energy.clear();
-        acc.energy.resize(nf, 0.0);
-        acc.heat.clear();
-        acc.heat.resize(nt, 0.0);
-        acc.throughflow.clear();
-        acc.throughflow.resize(nf, 0.0);
-        acc.ledger.clear();
-        acc.ledger.resize(self.n_elements(), [0.0; account::COUNT]);
         // 1. time-only signals (all signals see measured ports only after node properties)
         for (k, s) in self.signals.iter().enumerate() {
             if self.time_only_signal[k] {
@@ -1337,6 +1317,68 @@ impl System {
                 },
             );
         }
+        Ok(())
+    }
+
+    /// Node states and signal values at `(t, y)` without the components (an event function's
+    /// inputs: much cheaper than a full evaluation where flows solve their own Newton loops).
+    pub fn signal_snapshot(&self, t: f64, y: &[f64]) -> Result<SignalSnapshot, EvalError> {
+        let t = self
+            .frozen_time
+            .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
+        let mut scratch = self.scratch.borrow_mut();
+        let Scratch {
+            fluid,
+            thermal,
+            signals,
+            volumes,
+            ..
+        } = &mut *scratch;
+        fluid.resize(self.fluid_nodes.len(), FluidState::default());
+        thermal.resize(self.thermal_nodes.len(), 0.0);
+        signals.resize(self.signals.len(), 0.0);
+        self.nodes_and_signals(t, y, fluid, thermal, signals, volumes)?;
+        Ok((fluid.clone(), thermal.clone(), signals.clone()))
+    }
+
+    /// Evaluate everything at (t, y). `f` receives the derivatives (residuals for algebraic
+    /// unknowns); `outputs` (if given) the component outputs.
+    pub fn evaluate(
+        &self,
+        t: f64,
+        y: &[f64],
+        f: &mut [f64],
+        quad: Option<&mut [f64]>,
+        snapshot: Option<&mut Snapshot>,
+    ) -> Result<(), EvalError> {
+        let t = self
+            .frozen_time
+            .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
+        let props = &*self.props;
+        let mut scratch = self.scratch.borrow_mut();
+        let Scratch {
+            fluid,
+            thermal,
+            signals,
+            acc,
+            volumes,
+        } = &mut *scratch;
+        let nf = self.fluid_nodes.len();
+        let nt = self.thermal_nodes.len();
+        fluid.resize(nf, FluidState::default());
+        thermal.resize(nt, 0.0);
+        signals.resize(self.signals.len(), 0.0);
+        acc.mass.clear();
+        acc.mass.resize(nf, 0.0);
+        acc.energy.clear();
+        acc.energy.resize(nf, 0.0);
+        acc.heat.clear();
+        acc.heat.resize(nt, 0.0);
+        acc.throughflow.clear();
+        acc.throughflow.resize(nf, 0.0);
+        acc.ledger.clear();
+        acc.ledger.resize(self.n_elements(), [0.0; account::COUNT]);
+        self.nodes_and_signals(t, y, fluid, thermal, signals, volumes)?;
         // 5. components
         let mut outputs_by: Vec<Vec<f64>> = vec![Vec::new(); self.components.len()];
         let recording = snapshot.is_some();

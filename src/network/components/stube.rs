@@ -17,10 +17,32 @@ use crate::network::system::{Component, Ctx, FluidState};
 
 /// Churchill (1977) Darcy friction factor for Re > 0 and relative roughness `eps_d`.
 pub fn churchill_friction(re: f64, eps_d: f64) -> f64 {
+    churchill_terms(re, eps_d).0 / re.max(1e-12)
+}
+
+/// The Churchill factor's `(f·Re, Re²·df/dRe)` at `re` (clamped to 1e-12): both finite as
+/// Re → 0 (→ 64 and −64, laminar), so a loss and its slope in the mass flow follow without
+/// dividing by the flow.
+fn churchill_terms(re: f64, eps_d: f64) -> (f64, f64) {
     let re = re.max(1e-12);
-    let a = (2.457 * (1.0 / ((7.0 / re).powf(0.9) + 0.27 * eps_d)).ln()).powi(16);
+    let r9 = (7.0 / re).powf(0.9);
+    let y = r9 + 0.27 * eps_d;
+    let l = (1.0 / y).ln();
+    let a = (2.457 * l).powi(16);
     let b = (37530.0 / re).powi(16);
-    8.0 * ((8.0 / re).powi(12) + (a + b).powf(-1.5)).powf(1.0 / 12.0)
+    let lam = (8.0 / re).powi(12);
+    let ab = a + b;
+    let ab15 = ab.powf(-1.5);
+    let x = lam + ab15;
+    let f = 8.0 * x.powf(1.0 / 12.0);
+    // Re dX/dRe, with Re da/dRe = 16 a (Re dL/dRe)/L, Re dL/dRe = 0.9 (7/Re)^0.9 / Y and
+    // Re db/dRe = −16 b
+    let re_da = 16.0 * a / l * (0.9 * r9 / y);
+    let re_db = -16.0 * b;
+    let re_dx = -12.0 * lam - 1.5 * ab15 / ab * (re_da + re_db);
+    let f_re = f * re;
+    // Re² f' = Re · f/(12 X) · (Re X')
+    (f_re, f_re / (12.0 * x) * re_dx)
 }
 
 /// Tube geometry and losses.
@@ -41,14 +63,22 @@ pub struct TubeGeometry {
 impl TubeGeometry {
     /// Pressure loss (Pa) at mass flow `mdot` with density `rho` and viscosity `mu`.
     pub fn loss(&self, mdot: f64, rho: f64, mu: f64) -> f64 {
+        self.loss_and_slope(mdot, rho, mu).0
+    }
+
+    /// [`TubeGeometry::loss`] and its derivative in the mass flow (Pa·s/kg), analytic: with
+    /// `C = μL/(2ρAD²)`, loss `= C (f Re) ṁ + K ṁ|ṁ|/(2ρA²)` and slope
+    /// `= C (2 f Re + Re² f') + K|ṁ|/(ρA²)` (`64 C` in the laminar limit).
+    pub fn loss_and_slope(&self, mdot: f64, rho: f64, mu: f64) -> (f64, f64) {
         let re = mdot.abs() * self.diameter_m / (self.area_m2 * mu);
-        let f = churchill_friction(re, self.roughness_m / self.diameter_m);
+        let (f_re, re2_df) = churchill_terms(re, self.roughness_m / self.diameter_m);
         // f ṁ|ṁ| L/(2ρA²D) written so that the laminar limit is exact and finite at ṁ = 0
-        let laminar_like = f * re; // → 64 as Re → 0
-        let friction = laminar_like * mu * self.length_m
-            / (2.0 * rho * self.area_m2 * self.diameter_m * self.diameter_m)
-            * mdot;
-        friction + self.k_factor * mdot * mdot.abs() / (2.0 * rho * self.area_m2 * self.area_m2)
+        let c = mu * self.length_m / (2.0 * rho * self.area_m2 * self.diameter_m * self.diameter_m);
+        let k = self.k_factor / (2.0 * rho * self.area_m2 * self.area_m2);
+        (
+            c * f_re * mdot + k * mdot * mdot.abs(),
+            c * (2.0 * f_re + re2_df) + 2.0 * k * mdot.abs(),
+        )
     }
 
     /// The mass flow with loss `dp` (safeguarded Newton on the monotone loss curve).
@@ -75,15 +105,13 @@ impl TubeGeometry {
             _ => hi,
         };
         for _ in 0..100 {
-            let loss = self.loss(m, rho, mu);
+            let (loss, d) = self.loss_and_slope(m, rho, mu);
             let r = loss - target;
             if r > 0.0 {
                 hi = m;
             } else {
                 lo = m;
             }
-            let h = 1e-7 * m.max(1e-12);
-            let d = (self.loss(m + h, rho, mu) - loss) / h;
             let mut next = m - r / d;
             if !(next > lo && next < hi) {
                 next = 0.5 * (lo + hi);
@@ -193,5 +221,35 @@ mod tests {
         let f = churchill_friction(1e5, 0.0);
         let fp = crate::correlations::petukhov_friction_factor(1e5);
         assert!((f / fp - 1.0).abs() < 0.02, "{f} {fp}");
+    }
+
+    #[test]
+    fn analytic_slope_matches_central_differences_in_every_regime() {
+        // laminar, transition and rough turbulent flow, with a K-factor; the central difference
+        // (relative step 1e-5) is good to about 1e-9 of the slope where the loss is smooth
+        let g = TubeGeometry {
+            length_m: 1.5,
+            diameter_m: 0.008,
+            area_m2: std::f64::consts::PI * 0.008 * 0.008 / 4.0,
+            roughness_m: 1.5e-5,
+            k_factor: 1.2,
+        };
+        let (rho, mu) = (850.0, 0.01);
+        for &re in &[1e-3, 10.0, 800.0, 2300.0, 3500.0, 1e4, 1e5, 1e7] {
+            for sign in [1.0, -1.0] {
+                let m = sign * re * g.area_m2 * mu / g.diameter_m;
+                let h = 1e-5 * m.abs();
+                let fd = (g.loss(m + h, rho, mu) - g.loss(m - h, rho, mu)) / (2.0 * h);
+                let (_, slope) = g.loss_and_slope(m, rho, mu);
+                assert!(
+                    (slope / fd - 1.0).abs() < 1e-6,
+                    "Re {re}: analytic {slope}, differences {fd}"
+                );
+            }
+        }
+        // the laminar limit: 64 C (Hagen-Poiseuille's slope)
+        let c = mu * g.length_m / (2.0 * rho * g.area_m2 * g.diameter_m * g.diameter_m);
+        let (_, s0) = g.loss_and_slope(0.0, rho, mu);
+        assert!((s0 / (64.0 * c) - 1.0).abs() < 1e-9, "{s0} vs {}", 64.0 * c);
     }
 }
