@@ -16,6 +16,7 @@
 pub mod cluster;
 pub mod conductance;
 pub mod fit;
+pub mod krylov;
 pub mod network;
 pub mod report;
 pub mod response;
@@ -118,6 +119,12 @@ pub struct ReduceStats {
     pub total_s: f64,
     /// Numeric factorizations in the step-response transient.
     pub transient_numeric_factorizations: usize,
+    /// The transient's method: "krylov" or "crank-nicolson" (`[step] method`).
+    pub transient_method: String,
+    /// Krylov: basis vectors of the projection.
+    pub transient_basis_size: Option<usize>,
+    /// Krylov: estimated relative error of the projection (against its coarser basis).
+    pub transient_reduction_error_estimate: Option<f64>,
     /// Film-operator factorization, steady film fields and their first moments (s).
     pub field_data_s: f64,
     /// Numeric factorizations of the whole reduction.
@@ -279,7 +286,11 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         / gbmax.max(1e-300);
     // Time scale.
     let tau = body.slowest_time_constant(&mut film)?;
-    drop(film);
+    // the Krylov transient reuses the film factorization for its steady moments
+    let mut film = Some(film);
+    if bound.transient_method != spec::TransientMethod::Krylov {
+        film = None;
+    }
     let t_end = bound.duration_s.unwrap_or(8.0 * tau);
     let stretches = graded_stretches(t_end, bound.steps_per_stretch);
     let amp = bound.step_amplitude_k;
@@ -343,7 +354,19 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
         .filter(|(_, s)| s.is_none())
         .map(|(i, _)| i.clone())
         .collect();
-    let mut tr = body.transient(&run, &films, &steady.fluid, &stretches, progress)?;
+    let mut tr = match bound.transient_method {
+        spec::TransientMethod::Krylov => {
+            // exact in time: record the metric grid itself too (no interpolation error there)
+            let mut times = stretch_times(&stretches);
+            times.extend(metric_grid(t_end));
+            times.sort_by(f64::total_cmp);
+            times.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * b.abs());
+            body.transient_krylov(&run, &films, &steady.fluid, &times, film.take(), progress)?
+        }
+        spec::TransientMethod::CrankNicolson => {
+            body.transient(&run, &films, &steady.fluid, &stretches, progress)?
+        }
+    };
     {
         let (mut absorbed, mut tail) = (Vec::new(), Vec::new());
         let mut k = 0;
@@ -375,6 +398,18 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
     }
     stats.transient_s = tt.elapsed().as_secs_f64();
     stats.transient_numeric_factorizations = tr.numeric_factorizations;
+    stats.transient_method = match bound.transient_method {
+        spec::TransientMethod::Krylov => "krylov",
+        spec::TransientMethod::CrankNicolson => "crank-nicolson",
+    }
+    .into();
+    stats.transient_basis_size = tr.basis_size;
+    stats.transient_reduction_error_estimate = tr.reduction_error_estimate;
+    if let Some(e) = tr.reduction_error_estimate.filter(|&e| e > 1e-3) {
+        warnings.push(format!(
+            "the Krylov transient's projection error estimate is {e:.1e}: check with [step] method = \"crank-nicolson\""
+        ));
+    }
     let grid = metric_grid(t_end);
     let fem_grid: Vec<Vec<Vec<f64>>> = (0..inputs.len())
         .map(|c| {
@@ -535,7 +570,7 @@ pub fn reduce(mesh: &Mesh, spec: &ReduceSpec, progress: &mut dyn Progress) -> Re
     let mut effective_mass = Vec::new();
     let mut residual = steady.energy_residual_relative.max(tr.energy_residual_relative);
     for st in &bound.states {
-        let (em, res) = effective_mass_of(&body, st, body_c, progress)?;
+        let (em, res) = effective_mass_of(&body, st, body_c, bound.transient_method, progress)?;
         residual = residual.max(res);
         effective_mass.push(em);
     }
@@ -677,6 +712,7 @@ fn effective_mass_of(
     body: &Body,
     st: &spec::BoundState,
     body_c: f64,
+    method: spec::TransientMethod,
     progress: &mut dyn Progress,
 ) -> Result<(EffectiveMassOut, f64), ReduceError> {
     let nt = body.terminals.len();
@@ -703,7 +739,19 @@ fn effective_mass_of(
         step_s: st.window_s / steps as f64,
         steps,
     }];
-    let tr = body.transient(std::slice::from_ref(&input), &films, &fluid, &stretches, progress)?;
+    let tr = match method {
+        spec::TransientMethod::Krylov => body.transient_krylov(
+            std::slice::from_ref(&input),
+            &films,
+            &fluid,
+            &stretch_times(&stretches),
+            None,
+            progress,
+        )?,
+        spec::TransientMethod::CrankNicolson => {
+            body.transient(std::slice::from_ref(&input), &films, &fluid, &stretches, progress)?
+        }
+    };
     let e_fem: Vec<f64> = (0..tr.time_s.len())
         .map(|k| st.flowing.iter().map(|&m| tr.absorbed_j[0][m][k]).sum())
         .collect();
@@ -777,4 +825,17 @@ fn effective_mass_of(
 /// Fluid-to-fluid matrix for a given set of films (0 = adiabatic terminal).
 fn steady_fluid_with(body: &Body, films: &[f64]) -> Result<Vec<Vec<f64>>, ReduceError> {
     Ok(body.fluid_matrix(films)?.0)
+}
+
+/// The record's times of a set of stretches: 0 and every step's end.
+fn stretch_times(stretches: &[crate::fem::Stretch]) -> Vec<f64> {
+    let mut t = vec![0.0];
+    let mut now = 0.0;
+    for s in stretches {
+        for _ in 0..s.steps {
+            now += s.step_s;
+            t.push(now);
+        }
+    }
+    t
 }

@@ -58,8 +58,8 @@ pub struct SteadyMatrices {
 /// capacity matrix `M`: the reduction's steady fields, their first moments and the slowest
 /// time constant all solve with it, so it is factorized once.
 pub struct FilmSystem {
-    solver: Solver,
-    factor: crate::fem::linsolve::Factor,
+    pub(super) solver: Solver,
+    pub(super) factor: crate::fem::linsolve::Factor,
     a: Vec<f64>,
     mass: Vec<f64>,
 }
@@ -84,10 +84,15 @@ pub struct Transient {
     pub numeric_factorizations: usize,
     /// Seconds.
     pub wall_s: f64,
+    /// Krylov method: the estimated relative error of the projection (the largest change of
+    /// an absorbed heat against the coarser basis, over the largest absorbed heat).
+    pub reduction_error_estimate: Option<f64>,
+    /// Krylov method: the number of basis vectors.
+    pub basis_size: Option<usize>,
 }
 
 impl<'m> Body<'m> {
-    fn count(&self, n: usize) {
+    pub(super) fn count(&self, n: usize) {
         self.numeric_factorizations
             .set(self.numeric_factorizations.get() + n);
     }
@@ -177,7 +182,7 @@ impl<'m> Body<'m> {
     }
 
     /// `A = K + Σ films` and the consistent capacity `M` on the pattern.
-    fn operators(&self, films: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    pub(super) fn operators(&self, films: &[f64]) -> (Vec<f64>, Vec<f64>) {
         let m = self.disc.mesh;
         let mut a = self.conduction_values();
         for (t, &h) in self.terminals.iter().zip(films) {
@@ -524,6 +529,8 @@ impl<'m> Body<'m> {
             energy_residual_relative: r.energy_residual_relative,
             numeric_factorizations: r.stats.numeric_factorizations,
             wall_s: t0.elapsed().as_secs_f64(),
+            reduction_error_estimate: None,
+            basis_size: None,
         })
     }
 }

@@ -24,7 +24,11 @@
 //! [step]
 //! amplitude_k = 1.0                       # step of each terminal's fluid temperature
 //! duration_s = 3000                       # or omit for 8 x the slowest time constant
-//! steps_per_stretch = 30                  # 5 graded stretches, one factorization each
+//! method = "krylov"                       # "krylov" (default): rational Krylov projection of
+//!                                         # the FEM system, exact in time (reduce::krylov);
+//!                                         # "crank-nicolson": time stepping on the stretches
+//! steps_per_stretch = 30                  # 5 graded stretches, one factorization each (the
+//!                                         # record's times; Crank-Nicolson's steps)
 //!
 //! [network]
 //! internal_nodes = "auto"                 # "auto": cluster family (nodes grouped from the FEM
@@ -107,6 +111,16 @@ struct RawStep {
     amplitude_k: Option<f64>,
     duration_s: Option<f64>,
     steps_per_stretch: Option<usize>,
+    method: Option<String>,
+}
+
+/// How the reduction computes its transient step responses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TransientMethod {
+    /// Rational Krylov projection, exact in time ([`crate::reduce::krylov`]).
+    Krylov,
+    /// Crank–Nicolson on the graded stretches.
+    CrankNicolson,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -266,6 +280,8 @@ pub struct BoundReduce {
     pub duration_s: Option<f64>,
     /// Steps per stretch.
     pub steps_per_stretch: usize,
+    /// How the transient responses are computed.
+    pub transient_method: TransientMethod,
     /// Step amplitude (K).
     pub step_amplitude_k: f64,
     /// Fit options.
@@ -329,6 +345,7 @@ impl ReduceSpec {
                 amplitude_k: Some(amplitude_k),
                 duration_s,
                 steps_per_stretch: None,
+                method: None,
             },
             ..Default::default()
         };
@@ -583,6 +600,16 @@ impl ReduceSpec {
                 format!("must be >= 4, got {steps}"),
             ));
         }
+        let transient_method = match self.raw.step.method.as_deref() {
+            None | Some("krylov") => TransientMethod::Krylov,
+            Some("crank-nicolson") => TransientMethod::CrankNicolson,
+            Some(other) => {
+                return Err(err(
+                    "step.method",
+                    format!("unknown method '{other}'; choices: krylov, crank-nicolson"),
+                ))
+            }
+        };
         let mut fit = FitOptions::default();
         match &self.raw.network.internal_nodes {
             None => {}
@@ -718,6 +745,7 @@ impl ReduceSpec {
             reference_temperature_k: t_ref,
             duration_s: self.raw.step.duration_s,
             steps_per_stretch: steps,
+            transient_method,
             step_amplitude_k: amp,
             fit,
             states,
