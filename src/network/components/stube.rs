@@ -20,11 +20,21 @@ pub fn churchill_friction(re: f64, eps_d: f64) -> f64 {
     churchill_terms(re, eps_d).0 / re.max(1e-12)
 }
 
+/// Below this Reynolds number Churchill's turbulent term is below 1e-23 of its laminar one
+/// (`(a + b)^-1.5 / (8/Re)^12 < Re^36 / (37530^24 · 8^12)`, 4e-24 at Re = 500, for any
+/// roughness, since `a ≥ 0`).
+const LAMINAR_EXACT_RE: f64 = 500.0;
+
 /// The Churchill factor's `(f·Re, Re²·df/dRe)` at `re` (clamped to 1e-12): both finite as
 /// Re → 0 (→ 64 and −64, laminar), so a loss and its slope in the mass flow follow without
 /// dividing by the flow.
 fn churchill_terms(re: f64, eps_d: f64) -> (f64, f64) {
     let re = re.max(1e-12);
+    if re < LAMINAR_EXACT_RE {
+        // (8/Re)^12 outweighs (a + b)^-1.5 by more than 1e23 here: Churchill is 64/Re to
+        // round-off, and its transcendental functions (most of a still circuit's run) are moot
+        return (64.0, -64.0);
+    }
     let r9 = (7.0 / re).powf(0.9);
     let y = r9 + 0.27 * eps_d;
     let l = (1.0 / y).ln();
@@ -221,6 +231,23 @@ mod tests {
         let f = churchill_friction(1e5, 0.0);
         let fp = crate::correlations::petukhov_friction_factor(1e5);
         assert!((f / fp - 1.0).abs() < 0.02, "{f} {fp}");
+    }
+
+    #[test]
+    fn the_laminar_shortcut_is_churchill_to_round_off() {
+        // Churchill (1977) written out, at the shortcut's edge, for smooth and rough tubes
+        let full = |re: f64, e: f64| {
+            let a = (2.457 * (1.0 / ((7.0 / re).powf(0.9) + 0.27 * e)).ln()).powi(16);
+            let b = (37530.0 / re).powi(16);
+            8.0 * ((8.0 / re).powi(12) + (a + b).powf(-1.5)).powf(1.0 / 12.0)
+        };
+        for e in [0.0, 1e-3, 0.05] {
+            let re = 0.999 * LAMINAR_EXACT_RE;
+            let f = churchill_friction(re, e);
+            assert!((f / full(re, e) - 1.0).abs() < 1e-15, "{f} vs {}", full(re, e));
+            let above = 1.001 * LAMINAR_EXACT_RE;
+            assert!((churchill_friction(above, e) * above / 64.0 - 1.0).abs() < 1e-14);
+        }
     }
 
     #[test]
