@@ -405,6 +405,7 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<(), SimError
             };
             sys.signals[k].at_breakpoint(t, &ctx);
         }
+        sys.signals_changed();
         if sys.signals[k] != before {
             let first = sys.signal_first_state[k];
             let ns = sys.signals[k].states().len();
@@ -480,6 +481,7 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                 all: &[], // breakpoint and initial updates read no rates
             };
             sys.signals[k].initialise(t0, &ctx);
+            sys.signals_changed();
             let first = sys.signal_first_state[k];
             let ns = sys.signals[k].states().len();
             values[k] = sys.signals[k].value(t0, &y[first..first + ns], &ctx);

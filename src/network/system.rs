@@ -660,6 +660,10 @@ struct Scratch {
     signals: Vec<f64>,
     acc: Accumulators,
     volumes: Vec<(usize, f64, f64)>,
+    /// The time the stateless time-only signals in `signals` were evaluated at: Newton's
+    /// iterations and the Jacobian's columns all evaluate at one time, and a CSV input's
+    /// interpolation is a good part of an evaluation (the excavator reads 27 columns).
+    time_signals_at: Option<f64>,
 }
 
 /// Who owns an unknown (for the element-wise Jacobian).
@@ -903,8 +907,15 @@ impl System {
         sys
     }
 
+    /// A signal's definition changed (a breakpoint, an initialisation): forget the time-only
+    /// values kept for the current time.
+    pub fn signals_changed(&mut self) {
+        self.scratch.get_mut().time_signals_at = None;
+    }
+
     /// Recompute the per-evaluation caches (after signals change their definitions).
     pub fn refresh_caches(&mut self) {
+        self.scratch.get_mut().time_signals_at = None;
         self.n_own = self.components.iter().map(|c| c.own_states().len()).collect();
         self.n_signal_states = self.signals.iter().map(|s| s.states().len()).collect();
         self.time_only_signal = self
@@ -1257,20 +1268,25 @@ impl System {
 
     /// Steps 1-4 of [`System::evaluate`]: time-only signals, driven volumes, node properties,
     /// then every signal with the node properties (what an event function sees).
-    fn nodes_and_signals(
-        &self,
-        t: f64,
-        y: &[f64],
-        fluid: &mut Vec<FluidState>,
-        thermal: &mut Vec<f64>,
-        signals: &mut Vec<f64>,
-        volumes: &mut Vec<(usize, f64, f64)>,
-    ) -> Result<(), EvalError> {
+    fn nodes_and_signals(&self, t: f64, y: &[f64], scratch: &mut Scratch) -> Result<(), EvalError> {
         let nf = self.fluid_nodes.len();
         let nt = self.thermal_nodes.len();
-        // 1. time-only signals (all signals see measured ports only after node properties)
+        let Scratch {
+            fluid,
+            thermal,
+            signals,
+            volumes,
+            time_signals_at,
+            ..
+        } = scratch;
+        fluid.resize(nf, FluidState::default());
+        thermal.resize(nt, 0.0);
+        signals.resize(self.signals.len(), 0.0);
+        // 1. time-only signals (all signals see measured ports only after node properties);
+        // stateless ones are kept from the last evaluation at the same time
+        let cached = *time_signals_at == Some(t);
         for (k, s) in self.signals.iter().enumerate() {
-            if self.time_only_signal[k] {
+            if self.time_only_signal[k] && !(cached && self.n_signal_states[k] == 0) {
                 let first = self.signal_first_state[k];
                 let st = &y[first..first + self.n_signal_states[k]];
                 signals[k] = s.value(
@@ -1285,6 +1301,7 @@ impl System {
                 );
             }
         }
+        *time_signals_at = Some(t);
         // 2. driven volumes
         volumes.clear();
         for c in &self.components {
@@ -1302,8 +1319,11 @@ impl System {
         for j in 0..nt {
             thermal[j] = self.thermal_temperature(j, y, signals);
         }
-        // 4. all signals again, now with node properties (state-dependent ones get their value)
+        // 4. the other signals, now with node properties (time-only ones have their value)
         for (k, s) in self.signals.iter().enumerate() {
+            if self.time_only_signal[k] {
+                continue;
+            }
             let first = self.signal_first_state[k];
             let st = &y[first..first + s.states().len()];
             signals[k] = s.value(
@@ -1327,18 +1347,12 @@ impl System {
             .frozen_time
             .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
         let mut scratch = self.scratch.borrow_mut();
-        let Scratch {
-            fluid,
-            thermal,
-            signals,
-            volumes,
-            ..
-        } = &mut *scratch;
-        fluid.resize(self.fluid_nodes.len(), FluidState::default());
-        thermal.resize(self.thermal_nodes.len(), 0.0);
-        signals.resize(self.signals.len(), 0.0);
-        self.nodes_and_signals(t, y, fluid, thermal, signals, volumes)?;
-        Ok((fluid.clone(), thermal.clone(), signals.clone()))
+        self.nodes_and_signals(t, y, &mut scratch)?;
+        Ok((
+            scratch.fluid.clone(),
+            scratch.thermal.clone(),
+            scratch.signals.clone(),
+        ))
     }
 
     /// Evaluate everything at (t, y). `f` receives the derivatives (residuals for algebraic
@@ -1356,18 +1370,16 @@ impl System {
             .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
         let props = &*self.props;
         let mut scratch = self.scratch.borrow_mut();
+        self.nodes_and_signals(t, y, &mut scratch)?;
         let Scratch {
             fluid,
             thermal,
             signals,
             acc,
-            volumes,
+            ..
         } = &mut *scratch;
         let nf = self.fluid_nodes.len();
         let nt = self.thermal_nodes.len();
-        fluid.resize(nf, FluidState::default());
-        thermal.resize(nt, 0.0);
-        signals.resize(self.signals.len(), 0.0);
         acc.mass.clear();
         acc.mass.resize(nf, 0.0);
         acc.energy.clear();
@@ -1378,7 +1390,6 @@ impl System {
         acc.throughflow.resize(nf, 0.0);
         acc.ledger.clear();
         acc.ledger.resize(self.n_elements(), [0.0; account::COUNT]);
-        self.nodes_and_signals(t, y, fluid, thermal, signals, volumes)?;
         // 5. components
         let mut outputs_by: Vec<Vec<f64>> = vec![Vec::new(); self.components.len()];
         let recording = snapshot.is_some();
