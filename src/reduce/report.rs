@@ -115,10 +115,26 @@ pub fn summary(r: &ReduceResult) -> String {
         r.long_time_check_relative,
         100.0 * r.max_tail_fraction
     );
+    let _ = write!(o, "\n  transient: {}", transient_line(r));
     for w in &r.warnings {
         let _ = write!(o, "\n  warning: {w}");
     }
     o
+}
+
+/// How the step responses were computed, with the Krylov projection's size and error estimate.
+fn transient_line(r: &ReduceResult) -> String {
+    let s = &r.stats;
+    match (s.transient_basis_size, s.transient_reduction_error_estimate) {
+        (Some(n), Some(e)) => format!(
+            "{} ({n} basis vectors, projection error estimate {e:.1e}), {} factorizations, {:.1} s",
+            s.transient_method, s.transient_numeric_factorizations, s.transient_s
+        ),
+        _ => format!(
+            "{}, {} factorizations, {:.1} s",
+            s.transient_method, s.transient_numeric_factorizations, s.transient_s
+        ),
+    }
 }
 
 /// Markdown report with the Table-1-style comparison.
@@ -258,7 +274,7 @@ pub fn markdown(r: &ReduceResult, stem: &str) -> String {
         }
         let _ = writeln!(o, "\nThe TVC paper found 10 % (static) and 25 % (moving) for its actuator (PHYSICS.md 6.1); these come from this mesh and spec.");
     }
-    let _ = writeln!(o, "\nEnergy residual {:.2e}; long-time check (Σ E(∞) against ΔU of the c = 0 field) {:.2e}; largest tail correction {:.2} %.", r.energy_residual_relative, r.long_time_check_relative, 100.0 * r.max_tail_fraction);
+    let _ = writeln!(o, "\nEnergy residual {:.2e}; long-time check (Σ E(∞) against ΔU of the c = 0 field) {:.2e}; largest tail correction {:.2} %. Transient: {}.", r.energy_residual_relative, r.long_time_check_relative, 100.0 * r.max_tail_fraction, transient_line(r));
     let _ = writeln!(o, "\n![all passages]({stem}_absorbed_all_passages_step.png)");
     for w in &r.warnings {
         let _ = writeln!(o, "\n- warning: {w}");
