@@ -98,8 +98,9 @@ impl<'m> Body<'m> {
         let ops = self.operators(films);
         let basis = self.krylov_basis(films, &active, t_end, &ops, film, progress)?;
         let (a, mass) = ops;
-        let full = self.reduced_model(&basis.v, basis.v.len(), &a, &mass, films, &active)?;
-        let coarse = self.reduced_model(&basis.v, basis.coarse, &a, &mass, films, &active)?;
+        let projection = self.projection(&basis.v, &a, &mass, films, &active);
+        let full = projection.model(basis.v.len())?;
+        let coarse = projection.model(basis.coarse)?;
         let mut absorbed = Vec::with_capacity(inputs.len());
         let mut tails = Vec::with_capacity(inputs.len());
         let mut residual: f64 = 0.0;
@@ -256,18 +257,18 @@ impl<'m> Body<'m> {
         }
     }
 
-    /// The reduced model on the first `r` basis vectors: `A_r = VᵀAV`, its eigenpairs, and the
-    /// terminal and stored-energy weights in the Ritz coordinates.
-    fn reduced_model(
+    /// The projection of the operators on the basis: `VᵀAV`, the film loads `b_mᵀV` of the
+    /// active terminals and `(M1)ᵀV` (the stored energy).
+    fn projection(
         &self,
         v: &[Vec<f64>],
-        r: usize,
         a: &[f64],
         mass: &[f64],
         films: &[f64],
         active: &[usize],
-    ) -> Result<Reduced, ReduceError> {
+    ) -> Projection {
         let n = self.disc.mesh.nodes.len();
+        let r = v.len();
         let mut av = vec![0.0; n];
         let mut ar = Mat::<f64>::zeros(r, r);
         for j in 0..r {
@@ -278,6 +279,35 @@ impl<'m> Body<'m> {
                 ar[(j, i)] = x;
             }
         }
+        let bv = active
+            .iter()
+            .map(|&m| {
+                let mut load = vec![0.0; n];
+                self.disc
+                    .add_surface_load(self.terminals[m].group, films[m], &mut load);
+                v.iter().map(|q| dot(&load, q)).collect()
+            })
+            .collect();
+        let mut m1 = vec![0.0; n];
+        self.disc.pattern.matvec(mass, &vec![1.0; n], &mut m1);
+        let ev = v.iter().map(|q| dot(&m1, q)).collect();
+        Projection { ar, bv, ev }
+    }
+}
+
+/// [`Body::projection`]'s result.
+struct Projection {
+    ar: Mat<f64>,
+    bv: Vec<Vec<f64>>,
+    ev: Vec<f64>,
+}
+
+impl Projection {
+    /// The reduced model on the first `r` basis vectors (a leading part of the basis is a basis
+    /// of its own): the eigenpairs of `A_r`, and the terminal and stored-energy weights in the
+    /// Ritz coordinates.
+    fn model(&self, r: usize) -> Result<Reduced, ReduceError> {
+        let ar = self.ar.submatrix(0, 0, r, r).to_owned();
         let (lambda, w) = crate::linalg::sym_eigen(&ar).map_err(|e| ReduceError::Fit(e.to_string()))?;
         if lambda.iter().any(|&l| !(l > 0.0)) {
             return Err(ReduceError::Fit(format!(
@@ -285,27 +315,17 @@ impl<'m> Body<'m> {
                 lambda[0]
             )));
         }
-        // b_mᵀ V and (M 1)ᵀ V, then into the Ritz coordinates
-        let mut bv = vec![vec![0.0; r]; active.len()];
-        for (j, &m) in active.iter().enumerate() {
-            let mut load = vec![0.0; n];
-            self.disc
-                .add_surface_load(self.terminals[m].group, films[m], &mut load);
-            for (i, q) in v.iter().take(r).enumerate() {
-                bv[j][i] = dot(&load, q);
-            }
-        }
-        let mut m1 = vec![0.0; n];
-        self.disc.pattern.matvec(mass, &vec![1.0; n], &mut m1);
-        let ev: Vec<f64> = v.iter().take(r).map(|q| dot(&m1, q)).collect();
         let p = (0..r)
             .map(|k| {
-                (0..active.len())
-                    .map(|j| (0..r).map(|i| w[(i, k)] * bv[j][i]).sum())
+                self.bv
+                    .iter()
+                    .map(|b| (0..r).map(|i| w[(i, k)] * b[i]).sum())
                     .collect()
             })
             .collect();
-        let stored = (0..r).map(|k| (0..r).map(|i| w[(i, k)] * ev[i]).sum()).collect();
+        let stored = (0..r)
+            .map(|k| (0..r).map(|i| w[(i, k)] * self.ev[i]).sum())
+            .collect();
         Ok(Reduced { lambda, p, stored })
     }
 }
