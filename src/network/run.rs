@@ -405,7 +405,6 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<(), SimError
             };
             sys.signals[k].at_breakpoint(t, &ctx);
         }
-        sys.signals_changed();
         if sys.signals[k] != before {
             let first = sys.signal_first_state[k];
             let ns = sys.signals[k].states().len();
@@ -418,6 +417,7 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<(), SimError
             values[k] = sys.signals[k].value(t, &y[first..first + ns], &ctx);
         }
     }
+    sys.signals_changed();
     Ok(())
 }
 
@@ -481,11 +481,11 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                 all: &[], // breakpoint and initial updates read no rates
             };
             sys.signals[k].initialise(t0, &ctx);
-            sys.signals_changed();
             let first = sys.signal_first_state[k];
             let ns = sys.signals[k].states().len();
             values[k] = sys.signals[k].value(t0, &y[first..first + ns], &ctx);
         }
+        sys.signals_changed();
         if settings.initial == Initial::Steady {
             steady_state(sys, t0, &mut y, &settings.bdf)?;
         }
