@@ -6,10 +6,10 @@ mod common;
 
 use common::box_mesh;
 use lumpkit::fem::linsolve::LinearSettings;
-use lumpkit::fem::{Discretization, NoProgress, Stretch};
+use lumpkit::fem::{Discretization, NoProgress};
 use lumpkit::materials::Material;
 use lumpkit::reduce::network::Input;
-use lumpkit::reduce::response::{graded_stretches, Body, TerminalSetup};
+use lumpkit::reduce::response::{graded_stretches, stretch_times, Body, TerminalSetup};
 use std::cell::Cell;
 use std::f64::consts::PI;
 
@@ -63,17 +63,6 @@ fn body(mesh: &lumpkit::mesh::Mesh) -> Body<'_> {
     }
 }
 
-fn record_times(stretches: &[Stretch]) -> Vec<f64> {
-    let mut t = vec![0.0];
-    for s in stretches {
-        for _ in 0..s.steps {
-            let last = *t.last().unwrap();
-            t.push(last + s.step_s);
-        }
-    }
-    t
-}
-
 #[test]
 fn krylov_transient_of_a_filmed_slab_matches_the_series_and_crank_nicolson_converges_to_it() {
     let mesh = box_mesh([40, 1, 1], [L, 0.01, 0.01]);
@@ -82,17 +71,19 @@ fn krylov_transient_of_a_filmed_slab_matches_the_series_and_crank_nicolson_conve
     let fluid = b.fluid_matrix(&[H]).unwrap().0;
     let t_end = 5000.0;
     let stretches = |n| graded_stretches(t_end, n);
-    let times = record_times(&stretches(30));
-    let kr = b
-        .transient_krylov(
+    let krylov = |times: &[f64]| {
+        b.transient_krylov(
             std::slice::from_ref(&step),
             &[H],
             &fluid,
-            &times,
+            times,
             None,
             &mut NoProgress,
         )
-        .unwrap();
+        .unwrap()
+    };
+    let times = stretch_times(&stretches(30));
+    let kr = krylov(&times);
     // E(t) = ∫(q − q⁰) dt is the stored heat minus what the quasi-steady (c = 0) response
     // passes; with one terminal q⁰ = 0 (the fluid matrix of a single film is zero), so E is
     // the heat absorbed, against the series
@@ -128,17 +119,7 @@ fn krylov_transient_of_a_filmed_slab_matches_the_series_and_crank_nicolson_conve
         let cn = b
             .transient(std::slice::from_ref(&step), &[H], &fluid, &s, &mut NoProgress)
             .unwrap();
-        let tk = record_times(&s);
-        let kr = b
-            .transient_krylov(
-                std::slice::from_ref(&step),
-                &[H],
-                &fluid,
-                &tk,
-                None,
-                &mut NoProgress,
-            )
-            .unwrap();
+        let kr = krylov(&stretch_times(&s));
         cn.absorbed_j[0][0]
             .iter()
             .zip(&kr.absorbed_j[0][0])

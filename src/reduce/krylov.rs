@@ -96,9 +96,16 @@ impl<'m> Body<'m> {
         }
         let before = self.numeric_factorizations.get();
         let ops = self.operators(films);
-        let basis = self.krylov_basis(films, &active, t_end, &ops, film, progress)?;
+        let n = self.disc.mesh.nodes.len();
+        // film loads b_m of the active terminals: the block of right-hand sides (n x nb)
+        let mut b = vec![0.0; n * active.len()];
+        for (j, &m) in active.iter().enumerate() {
+            self.disc
+                .add_surface_load(self.terminals[m].group, films[m], &mut b[j * n..(j + 1) * n]);
+        }
+        let basis = self.krylov_basis(&b, active.len(), t_end, &ops, film, progress)?;
         let (a, mass) = ops;
-        let projection = self.projection(&basis.v, &a, &mass, films, &active);
+        let projection = self.projection(&basis.v, &a, &mass, &b, active.len());
         let full = projection.model(basis.v.len())?;
         let coarse = projection.model(basis.coarse)?;
         let mut absorbed = Vec::with_capacity(inputs.len());
@@ -142,20 +149,14 @@ impl<'m> Body<'m> {
     /// shifted blocks.
     fn krylov_basis(
         &self,
-        films: &[f64],
-        active: &[usize],
+        b: &[f64],
+        nb: usize,
         t_end: f64,
         (a, mass): &(Vec<f64>, Vec<f64>),
         film: Option<FilmSystem>,
         progress: &mut dyn Progress,
     ) -> Result<Basis, ReduceError> {
         let n = self.disc.mesh.nodes.len();
-        let nb = active.len();
-        let mut b = vec![0.0; n * nb];
-        for (j, &m) in active.iter().enumerate() {
-            self.disc
-                .add_surface_load(self.terminals[m].group, films[m], &mut b[j * n..(j + 1) * n]);
-        }
         progress.begin(
             "transient (Krylov)",
             (STEADY_MOMENTS + SHIFTS * SHIFT_DEPTH) as u64,
@@ -176,7 +177,7 @@ impl<'m> Body<'m> {
         };
         let mut mv = vec![0.0; n];
         // s = 0: the steady fields and their moments
-        let mut x = b.clone();
+        let mut x = b.to_vec();
         solver.solve(&steady, &mut x, nb, None).map_err(FemError::from)?;
         progress.advance(1);
         self.add_block(&mut basis, &x, nb, mass, &mut mv);
@@ -200,7 +201,7 @@ impl<'m> Body<'m> {
             }
             let f = solver.factor(&shifted).map_err(FemError::from)?;
             self.count(1);
-            let mut x = b.clone();
+            let mut x = b.to_vec();
             solver.solve(&f, &mut x, nb, None).map_err(FemError::from)?;
             progress.advance(1);
             self.add_block(&mut basis, &x, nb, mass, &mut mv);
@@ -257,16 +258,9 @@ impl<'m> Body<'m> {
         }
     }
 
-    /// The projection of the operators on the basis: `VᵀAV`, the film loads `b_mᵀV` of the
-    /// active terminals and `(M1)ᵀV` (the stored energy).
-    fn projection(
-        &self,
-        v: &[Vec<f64>],
-        a: &[f64],
-        mass: &[f64],
-        films: &[f64],
-        active: &[usize],
-    ) -> Projection {
+    /// The projection of the operators on the basis: `VᵀAV`, the film loads `b_mᵀV` (the `nb`
+    /// columns of `b`) and `(M1)ᵀV` (the stored energy).
+    fn projection(&self, v: &[Vec<f64>], a: &[f64], mass: &[f64], b: &[f64], nb: usize) -> Projection {
         let n = self.disc.mesh.nodes.len();
         let r = v.len();
         let mut av = vec![0.0; n];
@@ -279,13 +273,10 @@ impl<'m> Body<'m> {
                 ar[(j, i)] = x;
             }
         }
-        let bv = active
-            .iter()
-            .map(|&m| {
-                let mut load = vec![0.0; n];
-                self.disc
-                    .add_surface_load(self.terminals[m].group, films[m], &mut load);
-                v.iter().map(|q| dot(&load, q)).collect()
+        let bv = (0..nb)
+            .map(|j| {
+                let load = &b[j * n..(j + 1) * n];
+                v.iter().map(|q| dot(load, q)).collect()
             })
             .collect();
         let mut m1 = vec![0.0; n];

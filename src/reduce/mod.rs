@@ -27,7 +27,7 @@ use crate::lumpfile::{self, LumpFile};
 use crate::mesh::Mesh;
 use conductance::Link;
 use network::{Input, Network};
-use response::{graded_stretches, interpolate, metric_grid, Body, TerminalSetup};
+use response::{graded_stretches, interpolate, metric_grid, stretch_times, Body, TerminalSetup};
 use serde::Serialize;
 use spec::{ReduceSpec, Role};
 use std::time::Instant;
@@ -825,17 +825,4 @@ fn effective_mass_of(
 /// Fluid-to-fluid matrix for a given set of films (0 = adiabatic terminal).
 fn steady_fluid_with(body: &Body, films: &[f64]) -> Result<Vec<Vec<f64>>, ReduceError> {
     Ok(body.fluid_matrix(films)?.0)
-}
-
-/// The record's times of a set of stretches: 0 and every step's end.
-fn stretch_times(stretches: &[crate::fem::Stretch]) -> Vec<f64> {
-    let mut t = vec![0.0];
-    let mut now = 0.0;
-    for s in stretches {
-        for _ in 0..s.steps {
-            now += s.step_s;
-            t.push(now);
-        }
-    }
-    t
 }

@@ -554,6 +554,19 @@ pub fn graded_stretches(t_end: f64, steps: usize) -> Vec<Stretch> {
     out
 }
 
+/// The record's times of a set of stretches: 0 and every step's end.
+pub fn stretch_times(stretches: &[Stretch]) -> Vec<f64> {
+    let mut t = vec![0.0];
+    let mut now = 0.0;
+    for s in stretches {
+        for _ in 0..s.steps {
+            now += s.step_s;
+            t.push(now);
+        }
+    }
+    t
+}
+
 /// Linear interpolation of a cumulative curve at `times`.
 pub fn interpolate(t: &[f64], y: &[f64], times: &[f64]) -> Vec<f64> {
     times
