@@ -92,6 +92,13 @@ struct SimulateArgs {
     /// Print the JSON summary on stdout.
     #[arg(long)]
     json: bool,
+    /// Output interval (s) instead of the circuit's `output_interval_s`.
+    #[arg(long)]
+    output_interval_s: Option<f64>,
+    /// Write only the time and these output columns to results.csv (comma-separated), e.g. a
+    /// measured-style pressure trace for another run: `--columns lp.pressure_pa`.
+    #[arg(long, value_delimiter = ',')]
+    columns: Option<Vec<String>>,
 }
 
 #[derive(Args)]
@@ -1056,6 +1063,21 @@ fn run_simulate(a: SimulateArgs) -> Result<()> {
         }
         c.run.until_s = t;
     }
+    if let Some(dt) = a.output_interval_s {
+        if !(dt > 0.0 && dt.is_finite()) {
+            anyhow::bail!("--output-interval-s {dt}: must be a positive number of seconds");
+        }
+        c.run.output_interval_s = dt;
+    }
+    if let Some(names) = &a.columns {
+        let known = run::columns(&c.system);
+        if let Some(bad) = names.iter().find(|n| !known.contains(n)) {
+            anyhow::bail!(
+                "--columns: no output column '{bad}' in {} (the columns are the header of results.csv)",
+                a.circuit.display()
+            );
+        }
+    }
     let out = a.out.clone().unwrap_or_else(|| {
         let stem = a
             .circuit
@@ -1080,7 +1102,8 @@ fn run_simulate(a: SimulateArgs) -> Result<()> {
         }
     });
     bar.end();
-    let files = output::write_all(&out, &plot_dir, &c, &r).map_err(|e| anyhow::anyhow!(e))?;
+    let files =
+        output::write_all(&out, &plot_dir, &c, &r, a.columns.as_deref()).map_err(|e| anyhow::anyhow!(e))?;
     if a.json {
         print_json(&output::summary_json(&c.name, &r))?;
     } else {

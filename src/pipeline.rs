@@ -775,8 +775,8 @@ pub fn run(
                 let mut c = crate::network::circuit::load(&path).map_err(|e| serr(e.to_string()))?;
                 let r = crate::network::run::run(&mut c.system, &c.run, |_| {});
                 let dir = out.join(&step.name);
-                let written =
-                    crate::network::output::write_all(&dir, &dir.join("plots"), &c, &r).map_err(serr)?;
+                let written = crate::network::output::write_all(&dir, &dir.join("plots"), &c, &r, None)
+                    .map_err(serr)?;
                 files.extend(written);
                 log(&format!(
                     "{}: {:.1} s simulated in {:.3} s, {} steps, energy residual {:.2e}",

@@ -475,3 +475,115 @@ stop_s = 100.0
     let t = at(&r, "mass.temperature_k", 100.0);
     assert!((t - exact).abs() < 3e-5, "{t} vs {exact}");
 }
+
+const BALANCE: &str = r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 20.0
+output_interval_s = 0.1
+[[signal]]
+name = "p_line"
+type = "table"
+interpolation = "cubic"
+time_s = [0.0, 10.0, 20.0]
+values = [2e5, 2e6, 2e6]
+[[lump]]
+name = "src"
+type = "plenum"
+pressure_pa = 5e6
+temperature_k = 330.0
+[[lump]]
+name = "line"
+type = "imposed"
+pressure_pa = "p_line"
+volume_m3 = 1e-3
+temperature_k = 320.0
+[[lump]]
+name = "sink"
+type = "plenum"
+pressure_pa = 1e5
+temperature_k = 300.0
+[[component]]
+name = "feed"
+type = "volume-flow"
+from = "src"
+to = "line"
+volume_flow_m3_per_s = 5e-8
+[[component]]
+name = "out"
+type = "balance-flow"
+from = "line"
+to = "sink"
+"#;
+
+#[test]
+fn a_balance_flow_closes_an_imposed_lumps_mass_balance_both_ways() {
+    // An imposed-pressure line fed 5e-8 m³/s (4.3e-5 kg/s) of 330 K oil while its pressure
+    // ramps 2 -> 20 bar in 10 s, then holds (a C¹ monotone cubic). During the ramp the line
+    // stores more than the feed brings (dm/dt ≈ V ρ/K dp/dt = 1e-3 · 870/1.6e9 · 1.8e5 ≈ 1e-4
+    // kg/s, PHYSICS.md 3, less the compression heating's expansion), so the balance flows back
+    // from the 300 K sink (carrying the sink's enthalpy); after it, the feed leaves through the
+    // balance. Exact in both phases: at every evaluation the line exchanges no mass with its
+    // pressure source (its ledger term integrates that exchange), so feed − balance is the
+    // stored mass's rate, which a central difference of the outputs confirms.
+    let d = tempdir("balance");
+    std::fs::write(d.join("main.toml"), BALANCE).unwrap();
+    let (_, r) = run_file(&d.join("main.toml"));
+    let q = |t: f64| at(&r, "out.mass_flow_kg_per_s", t);
+    let feed = at(&r, "feed.mass_flow_kg_per_s", 5.0);
+    assert!(q(5.0) < 0.0, "ramp: balance {} kg/s, feed {feed}", q(5.0));
+    assert!(q(19.5) > 0.0, "hold: balance {} kg/s", q(19.5));
+    // the stored mass's rate by a central difference over ±0.1 s (its own error, h²/6 times
+    // the third derivative, is 7e-5 of dm/dt on the ramp)
+    for t in [5.0, 15.0] {
+        let dmdt = (at(&r, "line.mass_kg", t + 0.1) - at(&r, "line.mass_kg", t - 0.1)) / 0.2;
+        assert!(
+            (feed - q(t) - dmdt).abs() < 1e-3 * feed,
+            "t = {t} s: feed {feed} - balance {} against dm/dt {dmdt}",
+            q(t)
+        );
+    }
+    let entry = |name: &str| r.ledger.elements.iter().find(|e| e.name == name).unwrap().clone();
+    let (line, feed) = (entry("line"), entry("feed"));
+    assert!(
+        line.mass_in_kg.abs() < 1e-12 * feed.mass_in_kg.abs()
+            && line.advected_energy_in_j.abs() < 1e-12 * feed.advected_energy_in_j.abs(),
+        "line exchanged {} kg, {} J with its source",
+        line.mass_in_kg,
+        line.advected_energy_in_j
+    );
+    // energy closes (no heat, no work: the residual against the advected energy)
+    assert!(
+        r.ledger.energy_residual_j.abs() < 1e-9 * feed.advected_energy_in_j.abs(),
+        "{} J",
+        r.ledger.energy_residual_j
+    );
+}
+
+#[test]
+fn a_balance_flow_needs_an_imposed_source_that_no_later_component_writes() {
+    let bad = |text: String, field: &str| {
+        let e = circuit::parse(&text, Path::new("bal.toml"), &BTreeMap::new())
+            .err()
+            .unwrap_or_else(|| panic!("accepted {field}"))
+            .to_string();
+        assert!(e.contains("bal.toml") && e.contains(field), "{e}");
+        e
+    };
+    // from a lump whose pressure is a state
+    let e = bad(
+        BALANCE.replace(
+            "type = \"imposed\"\npressure_pa = \"p_line\"",
+            "type = \"tank\"\npressure_pa = 2e5",
+        ),
+        "from",
+    );
+    assert!(e.contains("not an imposed-pressure lump"), "{e}");
+    // a correlation film (evaluated after the balance) on its source
+    let film = format!(
+        "{BALANCE}\n[[node]]\nname = \"w\"\ntype = \"boundary\"\ntemperature_k = 300.0\n[[component]]\nname = \"film\"\ntype = \"tie\"\nlump = \"line\"\nnode = \"w\"\ncorrelation = \"duct\"\ndiameter_m = 0.01\nlength_m = 1.0\nwetted_area_m2 = 0.03\n"
+    );
+    let e = bad(film, "component 'film'");
+    assert!(e.contains("writes into lump 'line'"), "{e}");
+}

@@ -126,10 +126,22 @@ fn the_excavator_golden_run_reproduces_its_recorded_values_and_the_physics_check
     // the V7 number itself: V_oil(20 bar g) = 2.1502529 L (1e-6)
     let v20 = 4e-3 * (1.0 - (p0 / (20e5 + 101_325.0)).powf(0.8));
     assert!((v20 / 2.1502529e-3 - 1.0).abs() < 1e-6, "V7 {v20}");
-    // [E Eq 24] in mass flows with the LP line's compliance (predictive mode, PHYSICS.md 5.1):
-    // ṁ_cooler = ṁ_cp − ṁ_lp − ṁ_acc − dm_line/dt, with ṁ_cp what the charge-pump system delivers
-    // into the LP line (fan motor and fan valve) and ṁ_lp the make-up of [E Eq 25] (the cylinders'
-    // area differences and the leakage every closed-circuit unit replenishes); to 1e-6 of ṁ_cp
+    eq24_holds_at_every_output(&r);
+    // the LP line sits above its 30 bar g relief setting by the override: 2 bar at the charge
+    // flow, up to ~3.5 bar when a retracting cylinder returns its area difference as well
+    // (0.9e-3 m³/s at 2.77e-9 m³/(s Pa) plus the cooler's orifice)
+    let lp = col("lp.pressure_pa");
+    for row in &r.rows[5..] {
+        assert!((30e5..36e5).contains(&(row[lp] - 101_325.0)), "p_lp {}", row[lp]);
+    }
+}
+
+/// [E Eq 24] in mass flows with the LP line's compliance (PHYSICS.md 5.1), in either LP mode:
+/// ṁ_cooler = ṁ_cp − ṁ_lp − ṁ_acc − dm_line/dt, with ṁ_cp what the charge-pump system delivers
+/// into the LP line (fan motor and fan valve) and ṁ_lp the make-up of [E Eq 25] (the cylinders'
+/// area differences and the leakage every closed-circuit unit replenishes); to 1e-6 of ṁ_cp.
+fn eq24_holds_at_every_output(r: &lumpkit::network::run::RunResult) {
+    let col = |name: &str| r.column(name).unwrap_or_else(|| panic!("no column {name}"));
     let rho = |lump: &str, row: &[f64]| {
         row[col(&format!("{lump}.mass_kg"))] / row[col(&format!("{lump}.volume_m3"))]
     };
@@ -161,11 +173,122 @@ fn the_excavator_golden_run_reproduces_its_recorded_values_and_the_physics_check
             m_cp - m_lp - m_acc - dm_line
         );
     }
-    // the LP line sits above its 30 bar g relief setting by the override: 2 bar at the charge
-    // flow, up to ~3.5 bar when a retracting cylinder returns its area difference as well
-    // (0.9e-3 m³/s at 2.77e-9 m³/(s Pa) plus the cooler's orifice)
-    let lp = col("lp.pressure_pa");
-    for row in &r.rows[5..] {
-        assert!((30e5..36e5).contains(&(row[lp] - 101_325.0)), "p_lp {}", row[lp]);
+}
+
+/// The measured-LP mode ([E]'s own, PHYSICS.md 5.1; `examples/excavator/measured_lp.toml`): the
+/// LP pressure imposed from a trace and the cooler flow computed from the line's mass balance
+/// ([E Eq 24], a `balance-flow`). Driven by the predictive golden run's own p_lp (sampled at
+/// 50 Hz, as the shipped `lp_trace.csv`), it must reproduce that run: the two modes are one model
+/// and differ only by the trace's interpolation. Expected agreement (measured, session 18, at
+/// 0.02 s outputs after the first second: the line's initial pressurisation, faster than 50 Hz,
+/// is not in the trace): fluid temperatures within 0.011 K; the cooler flow within 4.1e-3 kg/s
+/// at its fastest transients (median 1e-4 of its 0.45 kg/s) and its integral within 8e-5;
+/// bounds three times those. The LP line then exchanges no mass with its pressure source.
+#[test]
+fn the_measured_lp_mode_reproduces_the_predictive_run_from_its_pressure_trace() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/excavator");
+    let overrides = std::collections::BTreeMap::from([("simulation.output_interval_s".to_string(), 0.02)]);
+    let golden = dir.join("golden.toml");
+    let text = std::fs::read_to_string(&golden).unwrap();
+    let mut c = circuit::parse(&text, &golden, &overrides).unwrap_or_else(|e| panic!("{e}"));
+    let pred = run(&mut c.system, &c.run, |_| {});
+    assert!(pred.error.is_none(), "{:?}", pred.error);
+    let tmp = std::env::temp_dir().join(format!("lumpkit_lp_trace_{}", std::process::id()));
+    std::fs::create_dir_all(&tmp).unwrap();
+    let trace = tmp.join("lp_trace.csv");
+    let p_col = pred.column("lp.pressure_pa").unwrap();
+    lumpkit::network::output::write_csv_columns(&trace, &pred, &[0, p_col]).unwrap();
+
+    // the shipped trace is this run's (regenerated with the command in measured_lp.toml)
+    let shipped = std::fs::read_to_string(dir.join("lp_trace.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = shipped
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), pred.rows.len(), "shipped lp_trace.csv rows");
+    for (s, r) in rows.iter().zip(&pred.rows) {
+        assert!(
+            (s[0] - r[0]).abs() < 1e-9 && (s[1] - r[p_col]).abs() < 100.0,
+            "shipped trace at {} s: {} Pa, the run {} Pa",
+            s[0],
+            s[1],
+            r[p_col]
+        );
     }
+
+    let case = dir.join("measured_lp.toml");
+    let text = std::fs::read_to_string(&case).unwrap().replace(
+        "file = \"lp_trace.csv\"",
+        &format!("file = {:?}", trace.display().to_string()),
+    );
+    let mut c = circuit::parse(&text, &case, &overrides).unwrap_or_else(|e| panic!("{e}"));
+    let meas = run(&mut c.system, &c.run, |_| {});
+    std::fs::remove_dir_all(&tmp).ok();
+    assert!(meas.error.is_none(), "{:?}", meas.error);
+    assert!(
+        meas.ledger.energy_residual_relative.abs() < 1e-6,
+        "energy residual {}",
+        meas.ledger.energy_residual_relative
+    );
+    assert_eq!(meas.rows.len(), pred.rows.len());
+    eq24_holds_at_every_output(&meas);
+    let (mut worst_t, mut worst_q) = ((0.0f64, String::new()), 0.0f64);
+    let q = (
+        pred.column("lp_relief.mass_flow_kg_per_s").unwrap(),
+        meas.column("lp_relief.mass_flow_kg_per_s").unwrap(),
+    );
+    let late = |rows: &[Vec<f64>]| rows.iter().filter(|r| r[0] >= 1.0).cloned().collect::<Vec<_>>();
+    let (pr, mr) = (late(&pred.rows), late(&meas.rows));
+    for name in c
+        .system
+        .fluid_nodes
+        .iter()
+        .map(|n| format!("{}.temperature_k", n.name))
+    {
+        let (k, j) = (pred.column(&name).unwrap(), meas.column(&name).unwrap());
+        for (a, b) in pr.iter().zip(&mr) {
+            let d = (a[k] - b[j]).abs();
+            if d > worst_t.0 {
+                worst_t = (d, format!("{name} at {} s", a[0]));
+            }
+        }
+    }
+    for (a, b) in pr.iter().zip(&mr) {
+        worst_q = worst_q.max((a[q.0] - b[q.1]).abs());
+    }
+    assert!(
+        worst_t.0 < 0.035,
+        "fluid temperatures differ by {} K ({})",
+        worst_t.0,
+        worst_t.1
+    );
+    assert!(worst_q < 0.012, "cooler flows differ by {worst_q} kg/s");
+    let integral = |rows: &[Vec<f64>], k: usize| -> f64 {
+        rows.windows(2)
+            .map(|w| 0.5 * (w[0][k] + w[1][k]) * (w[1][0] - w[0][0]))
+            .sum()
+    };
+    let (ip, im) = (integral(&pr, q.0), integral(&mr, q.1));
+    assert!(
+        (im / ip - 1.0).abs() < 2.4e-4,
+        "cooler mass {im} kg against the predictive {ip} kg"
+    );
+    // the LP line closes its balance through the cooler path: no exchange with the trace's source
+    let lp = meas
+        .ledger
+        .elements
+        .iter()
+        .find(|e| e.name == "lp")
+        .expect("ledger entry of lp");
+    assert!(
+        lp.mass_in_kg.abs() < 1e-6 * im,
+        "LP line exchanged {} kg with its pressure source",
+        lp.mass_in_kg
+    );
+    assert!(
+        lp.advected_energy_in_j.abs() < 1e-6 * meas.ledger.throughput_j,
+        "LP line exchanged {} J",
+        lp.advected_energy_in_j
+    );
 }

@@ -2,7 +2,8 @@
 //! against the truth they stand for: the change of the whole right-hand side when one unknown
 //! moves, from two full evaluations. Where they agree to finite-difference round-off on every
 //! row, the element-wise scheme reads what each component really reads and the sparsity
-//! pattern misses no dependency (a phase-2 film's through-flow included).
+//! pattern misses no dependency (a phase-3 film's through-flow and a phase-2 balance flow's net
+//! inflow included).
 
 use lumpkit::network::circuit;
 use lumpkit::network::system::System;
@@ -69,7 +70,7 @@ fn worst_column_disagreement(sys: &mut System, t: f64, y: &[f64]) -> (f64, Strin
 #[test]
 fn element_wise_columns_equal_full_differences_on_the_tvc_circuit() {
     // The TVC golden circuit: tanks, an accumulator, driven cylinder chambers, duct-correlation
-    // films (phase 2), radiation to an arithmetic blanket, pumps with case drains, orifices,
+    // films (phase 3), radiation to an arithmetic blanket, pumps with case drains, orifices,
     // lump-file networks and effective masses switching with gimbal flow. Checked at the initial
     // state at four times: conditioning (pumps on), the gimbal check, the TPA on GHe and on GH2.
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/tvc/golden.toml");
@@ -86,7 +87,7 @@ fn element_wise_columns_equal_full_differences_on_the_tvc_circuit() {
 
 const LOOP: &str = r#"
 # A pumped loop with every kind of unknown the element-wise scheme has to treat: an open tank,
-# a junction, an imposed-pressure lump, an inertial tube (own state), a duct film (phase 2),
+# a junction, an imposed-pressure lump, an inertial tube (own state), a duct film (phase 3),
 # a continuous PID (signal state) on the film's wall, an arithmetic node radiating to it.
 [circuit]
 fluid = "hlp32"
@@ -214,4 +215,53 @@ fn element_wise_columns_equal_full_differences_on_a_loop_of_every_unknown_kind()
     let (e, at) = worst_column_disagreement(&mut c.system, 0.0, &y);
     eprintln!("worst {e:.3e} at {at}");
     assert!(e < 1e-6, "{e:e} at {at}");
+}
+
+#[test]
+fn element_wise_columns_equal_full_differences_with_a_balance_flow() {
+    // The loop with the imposed lump's outlet a balance flow (phase 2: it reads the lump's net
+    // inflow from the bleed orifice and a fixed-UA tie to the wall), and a duct film on the
+    // open tank it feeds (phase 3: it reads the tank's through-flow, the balance's included).
+    let text = LOOP.replace(
+        "name = \"side_out\"\ntype = \"orifice\"\nfrom = \"side\"\nto = \"res\"\ncda_m2 = 1e-7",
+        "name = \"side_out\"\ntype = \"balance-flow\"\nfrom = \"side\"\nto = \"res\"",
+    ) + r#"
+[[component]]
+name = "side_film"
+type = "tie"
+lump = "side"
+node = "wall"
+ua_w_per_k = 3.0
+[[component]]
+name = "res_film"
+type = "tie"
+lump = "res"
+node = "shield"
+correlation = "duct"
+diameter_m = 0.05
+length_m = 0.3
+wetted_area_m2 = 0.05
+"#;
+    assert!(text.contains("balance-flow"));
+    let mut c =
+        circuit::parse(&text, Path::new("loop.toml"), &BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"));
+    let y = c.system.initial_state();
+    let (e, at) = worst_column_disagreement(&mut c.system, 0.0, &y);
+    eprintln!("worst {e:.3e} at {at}");
+    assert!(e < 1e-6, "{e:e} at {at}");
+}
+
+#[test]
+fn element_wise_columns_equal_full_differences_on_the_measured_lp_excavator() {
+    // The excavator with its LP pressure imposed and the cooler flow its balance flow: the
+    // cooler (phase 3) reads the through-flow the balance (phase 2) adds; checked at the
+    // initial state and at two times of the cycle's inputs.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/excavator/measured_lp.toml");
+    let mut c = circuit::load(&path).unwrap_or_else(|e| panic!("{e}"));
+    let y = c.system.initial_state();
+    for t in [0.0, 5.0, 13.0] {
+        let (e, at) = worst_column_disagreement(&mut c.system, t, &y);
+        eprintln!("t = {t} s: worst {e:.3e} at {at}");
+        assert!(e < 1e-6, "t = {t} s: {e:e} at {at}");
+    }
 }

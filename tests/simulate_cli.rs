@@ -121,3 +121,59 @@ fn sweep_one_at_a_time_ranks_the_parameters() {
     assert!(a.iter().all(|s| s[0] >= 0.8 && s[0] <= 0.95));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn simulate_writes_a_trace_of_chosen_columns_at_its_own_interval() {
+    // `--columns` keeps the time and the named columns (a trace another run reads, e.g. the
+    // excavator's measured LP pressure); `--output-interval-s` replaces the circuit's interval.
+    let dir = std::env::temp_dir().join(format!("lumpkit-trace-{}", std::process::id()));
+    let d = dir.to_str().unwrap();
+    let (ok, _, stderr) = lumpkit(&[
+        "simulate",
+        "examples/network/rc.toml",
+        "--out",
+        d,
+        "--until-s",
+        "300",
+        "--output-interval-s",
+        "2.5",
+        "--columns",
+        "mass.temperature_k",
+    ]);
+    assert!(ok, "{stderr}");
+    let csv = std::fs::read_to_string(dir.join("results.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("time_s,mass.temperature_k"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 121); // 0, 2.5, ..., 300 s
+                                 // exact: 300 + 100 exp(−t/100 s) (examples/network/rc.toml)
+    let (t, temp) = (rows[40][0], rows[40][1]);
+    assert_eq!(t, 100.0);
+    assert!((temp - (300.0 + 100.0 * (-1f64).exp())).abs() < 1e-3, "{temp}");
+    // a column that does not exist: the flag, the name and the circuit, non-zero exit
+    let (ok, _, stderr) = lumpkit(&[
+        "simulate",
+        "examples/network/rc.toml",
+        "--out",
+        d,
+        "--columns",
+        "mass.pressure_pa,nothing.temperature_k",
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("--columns") && stderr.contains("'mass.pressure_pa'") && stderr.contains("rc.toml"),
+        "{stderr}"
+    );
+    let (ok, _, stderr) = lumpkit(&[
+        "simulate",
+        "examples/network/rc.toml",
+        "--out",
+        d,
+        "--output-interval-s",
+        "0",
+    ]);
+    assert!(!ok && stderr.contains("--output-interval-s 0"), "{stderr}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,5 +1,8 @@
 //! The CSV reader of `lumpkit fit`: a header row whose cells carry their unit in brackets
 //! (`t [s]`, `T_case [degF]`, `Q_cd [gpm]`, `q [BTU/hr]`, `p [psig]`), converted once to SI.
+//! A name without brackets that ends in lumpkit's SI suffixes (`time_s`, `lp.pressure_pa`,
+//! `tank.temperature_k`, `_w`, `_kg_per_s`, ...: the header `simulate` writes) is read in that
+//! SI unit, so one run's results.csv can drive another.
 //!
 //! Cells are separated by commas (no quoting of commas inside a cell; surrounding quotes are
 //! stripped), CRLF line ends and a UTF-8 byte-order mark are accepted. Blank lines and lines
@@ -312,6 +315,32 @@ fn example_unit(d: Dimension) -> &'static str {
     }
 }
 
+/// The SI unit a column name without brackets names in lumpkit's suffix convention (the
+/// header of `simulate`'s results.csv: `time_s`, `lp.pressure_pa`, `tank.temperature_k`), if
+/// the suffix is one and its dimension is one the caller accepts.
+fn si_suffix_unit(name: &str, dimensions: &[Dimension]) -> Option<&'static str> {
+    const SUFFIXES: [(&str, &str, Dimension); 11] = [
+        ("_kg_per_s", "kg/s", Dimension::MASS_FLOW),
+        ("_m3_per_s", "m3/s", Dimension::VOLUME_FLOW),
+        ("_rad_per_s", "rad/s", Dimension::FREQUENCY),
+        ("_pa", "Pa", Dimension::PRESSURE),
+        ("_k", "K", Dimension::TEMPERATURE),
+        ("_w", "W", Dimension::POWER),
+        ("_j", "J", Dimension::ENERGY),
+        ("_m3", "m3", Dimension::VOLUME),
+        ("_kg", "kg", Dimension::MASS),
+        ("_m", "m", Dimension::LENGTH),
+        ("_s", "s", Dimension::TIME),
+    ];
+    let last = name.rsplit('.').next().unwrap_or(name);
+    // the longest suffix that matches names the unit (`_kg_per_s` is not seconds)
+    SUFFIXES
+        .iter()
+        .find(|(suffix, _, _)| last.ends_with(suffix) && last.len() > suffix.len())
+        .filter(|(_, _, d)| dimensions.contains(d))
+        .map(|(_, unit, _)| *unit)
+}
+
 fn split_header(cell: &str) -> Option<(String, String)> {
     let c = cell.trim().trim_matches('"').trim();
     if c.is_empty() {
@@ -413,7 +442,13 @@ pub fn parse(text: &str, file: &Path, requests: &[Request]) -> Result<Table, Csv
                 available,
             });
         };
-        let unit_text = names[j].1.clone();
+        let mut unit_text = names[j].1.clone();
+        if unit_text.is_empty() {
+            // lumpkit's own outputs name their SI unit in a suffix (`time_s`, `lp.pressure_pa`)
+            if let Some(u) = si_suffix_unit(&r.name, &r.dimensions) {
+                unit_text = u.to_string();
+            }
+        }
         if unit_text.is_empty() && !r.dimensions.contains(&Dimension::NONE) {
             return Err(CsvError::NoUnit {
                 file: f(),
@@ -537,6 +572,48 @@ pub fn parse(text: &str, file: &Path, requests: &[Request]) -> Result<Table, Csv
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// lumpkit's own results.csv header (`time_s`, `lp.pressure_pa`): SI by the name's suffix;
+    /// a suffix of another dimension than asked for is still an error (no unit), and the longest
+    /// suffix decides (`_kg_per_s` is not seconds).
+    #[test]
+    fn suffix_units_of_lumpkit_outputs_are_si() {
+        let text =
+            "time_s,lp.pressure_pa,lp.temperature_k,q.mass_flow_kg_per_s\n0,3.1e6,300,0.5\n2,3.2e6,301,0.6\n";
+        let t = parse(
+            text,
+            Path::new("results.csv"),
+            &[
+                Request::time("time_s"),
+                Request::new("lp.pressure_pa", "pressure", &[Dimension::PRESSURE]),
+                Request::new("lp.temperature_k", "temperature", &[Dimension::TEMPERATURE]),
+                Request::new("q.mass_flow_kg_per_s", "flow", &[Dimension::MASS_FLOW]),
+            ],
+        )
+        .unwrap();
+        assert_eq!(t.column("time_s").unwrap().values, vec![0.0, 2.0]);
+        assert_eq!(t.column("lp.pressure_pa").unwrap().values, vec![3.1e6, 3.2e6]);
+        assert_eq!(t.column("lp.temperature_k").unwrap().values, vec![300.0, 301.0]);
+        assert_eq!(t.column("q.mass_flow_kg_per_s").unwrap().values, vec![0.5, 0.6]);
+        let e = parse(
+            text,
+            Path::new("results.csv"),
+            &[Request::time("q.mass_flow_kg_per_s")],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("has no unit"), "{e}");
+        let e = parse(
+            text,
+            Path::new("results.csv"),
+            &[Request::new(
+                "lp.pressure_pa",
+                "temperature",
+                &[Dimension::TEMPERATURE],
+            )],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("has no unit"), "{e}");
+    }
 
     #[test]
     fn header_units_convert_to_si() {

@@ -816,7 +816,7 @@ impl Bdf {
             self.jac.values[a..b].iter_mut().for_each(|v| *v = 0.0);
             for &(r, d) in &df {
                 // a change outside the pattern is a dependency the pattern does not claim (a
-                // phase-2 reader's through-flow): left out, as the colouring leaves it out
+                // later-phase reader's through-flow): left out, as the colouring leaves it out
                 if let Ok(k) = self.jac.rows[a..b].binary_search(&r) {
                     self.jac.values[a + k] += d / dz;
                 }
@@ -1376,4 +1376,71 @@ fn worst_scaled(v: &[f64], scale: &[f64]) -> (usize, f64) {
         .map(|(d, s)| (d / s).abs())
         .enumerate()
         .fold((0, 0.0), |a, (i, e)| if e > a.1 { (i, e) } else { a })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// y' = -y, and the quadratures q0' = t, q1' = y.
+    struct Decay {
+        mass: Vec<f64>,
+        pattern: Vec<Vec<usize>>,
+    }
+
+    impl OdeSystem for Decay {
+        fn n(&self) -> usize {
+            1
+        }
+        fn n_quadrature(&self) -> usize {
+            2
+        }
+        fn mass(&self) -> &[f64] {
+            &self.mass
+        }
+        fn pattern(&self) -> &[Vec<usize>] {
+            &self.pattern
+        }
+        fn error_scale(&self, y: &[f64], rtol: f64, scale: &mut [f64]) {
+            scale[0] = 1e-9 + rtol * y[0].abs();
+        }
+        fn rhs(&mut self, _t: f64, y: &[f64], f: &mut [f64]) -> Result<(), EvalError> {
+            f[0] = -y[0];
+            Ok(())
+        }
+        fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError> {
+            g[0] = t;
+            g[1] = y[0];
+            Ok(())
+        }
+    }
+
+    /// The quadratures follow the unknowns' formula: ∫₀²⁰ t dt = 200 exactly (the integrand is
+    /// a polynomial of degree 1, which every BDF order integrates exactly), ∫ e^{-t} dt =
+    /// 1 − e^{-20} to the tolerance.
+    #[test]
+    fn quadratures_integrate_a_linear_integrand_exactly() {
+        for max_step_s in [f64::INFINITY, 0.05] {
+            let mut sys = Decay {
+                mass: vec![1.0],
+                pattern: vec![vec![0]],
+            };
+            let settings = BdfSettings {
+                rtol: 1e-6,
+                max_step_s,
+                ..BdfSettings::default()
+            };
+            let mut bdf = Bdf::new(&mut sys, 0.0, &[1.0], &[0.0, 0.0], settings, 20.0).unwrap();
+            while bdf.t() < 20.0 {
+                bdf.step(&mut sys, 20.0).unwrap();
+            }
+            let q = bdf.q();
+            assert!(
+                (q[0] - 200.0).abs() < 1e-9 * 200.0,
+                "max step {max_step_s}: ∫t dt = {}",
+                q[0]
+            );
+            assert!((q[1] - (1.0 - (-20.0f64).exp())).abs() < 1e-4, "∫y dt = {}", q[1]);
+        }
+    }
 }

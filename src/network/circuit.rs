@@ -51,6 +51,7 @@
 //! be connected, and a path may not connect a lump to itself.
 
 use super::bdf::BdfSettings;
+use super::components::balance_flow::BalanceFlow;
 use super::components::check_valve::CheckValve;
 use super::components::conductor::Conductor;
 use super::components::convection::{Convection, ConvectionLaw, Surface};
@@ -520,6 +521,7 @@ pub const COMPONENT_TYPES: &[&str] = &[
     "volume-flow",
     "check-valve",
     "relief-valve",
+    "balance-flow",
     "pump",
     "cylinder",
     "cooler",
@@ -1406,6 +1408,28 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
             components.push(c);
         }
     }
+    // a balance flow reads its source's net inflow after the earlier phases: nothing of its
+    // phase or later may write there
+    for (k, c) in components.iter().enumerate() {
+        for a in c.net_inflow_reads() {
+            for (k1, other) in components.iter().enumerate() {
+                if k1 == k || other.phase() < c.phase() {
+                    continue;
+                }
+                if other.writes().contains(&Port::Fluid(a)) {
+                    return Err(CircuitError::Field {
+                        file: file.into(),
+                        place: format!("component '{}'", other.name()),
+                        message: format!(
+                            "writes into lump '{}', whose mass balance '{}' closes: it would be evaluated after the balance (use a fixed-UA tie there, or one balance flow per lump)",
+                            fluid_nodes[a].name,
+                            c.name()
+                        ),
+                    });
+                }
+            }
+        }
+    }
     // every lump and node connected; driven volumes driven
     let mut connected_f = vec![false; fluid_nodes.len()];
     let mut connected_t = vec![false; thermal_nodes.len()];
@@ -2272,6 +2296,27 @@ fn read_component(
                 gain_m3_per_s_pa: f.positive("flow_gain_m3_per_s_pa", Dimension::NONE)?,
                 smoothing_pa: f.opt("smoothing_pa", Dimension::PRESSURE)?.unwrap_or(1e3),
                 leakage_m3_per_s_pa: f.non_negative("leakage_m3_per_s_pa", Dimension::NONE, Some(1e-13))?,
+            })
+        }
+        "balance-flow" => {
+            let (a, b) = path_ends(f, names)?;
+            let paper_compat = match &lumps[a].kind {
+                FluidKind::Imposed { paper_compat, .. } => *paper_compat,
+                _ => {
+                    return Err(f.err(
+                        "from",
+                        format!(
+                            "lump '{}' is not an imposed-pressure lump: a balance flow closes the mass balance of a lump whose pressure is given (type = \"imposed\")",
+                            lumps[a].name
+                        ),
+                    ))
+                }
+            };
+            Box::new(BalanceFlow {
+                name: n,
+                a,
+                b,
+                paper_compat,
             })
         }
         "pump" => {

@@ -115,11 +115,18 @@ pub fn summary_json(name: &str, r: &RunResult) -> Value {
 
 /// Write `results.csv`.
 pub fn write_csv(path: &Path, r: &RunResult) -> std::io::Result<()> {
+    let all: Vec<usize> = (0..r.columns.len()).collect();
+    write_csv_columns(path, r, &all)
+}
+
+/// Write the columns `keep` (indices into `r.columns`, in that order) of the results as CSV.
+pub fn write_csv_columns(path: &Path, r: &RunResult, keep: &[usize]) -> std::io::Result<()> {
     write_atomic(path, |w| {
-        w.write_all(r.columns.join(",").as_bytes())?;
+        let names: Vec<&str> = keep.iter().map(|&k| r.columns[k].as_str()).collect();
+        w.write_all(names.join(",").as_bytes())?;
         w.write_all(b"\n")?;
         for row in &r.rows {
-            let line: Vec<String> = row.iter().map(|v| format!("{v:.10e}")).collect();
+            let line: Vec<String> = keep.iter().map(|&k| format!("{:.10e}", row[k])).collect();
             w.write_all(line.join(",").as_bytes())?;
             w.write_all(b"\n")?;
         }
@@ -128,12 +135,29 @@ pub fn write_csv(path: &Path, r: &RunResult) -> std::io::Result<()> {
 }
 
 /// Write everything a run produces into `out` (and plots into `plot_dir`). Returns the files.
-pub fn write_all(out: &Path, plot_dir: &Path, c: &Circuit, r: &RunResult) -> Result<Vec<PathBuf>, String> {
+/// `csv_columns` limits results.csv to the time and these columns (a trace for another run).
+pub fn write_all(
+    out: &Path,
+    plot_dir: &Path,
+    c: &Circuit,
+    r: &RunResult,
+    csv_columns: Option<&[String]>,
+) -> Result<Vec<PathBuf>, String> {
     let (name, circuit_file, plots) = (&c.name, &c.file, &c.plots);
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let mut files = Vec::new();
     let csv = out.join("results.csv");
-    write_csv(&csv, r).map_err(|e| format!("{}: {e}", csv.display()))?;
+    let keep: Vec<usize> = match csv_columns {
+        None => (0..r.columns.len()).collect(),
+        Some(names) => {
+            let mut keep = vec![0];
+            for n in names {
+                keep.push(r.column(n).ok_or_else(|| format!("no output column '{n}'"))?);
+            }
+            keep
+        }
+    };
+    write_csv_columns(&csv, r, &keep).map_err(|e| format!("{}: {e}", csv.display()))?;
     files.push(csv);
     let ledger = out.join("ledger.json");
     let text = serde_json::to_string_pretty(&json!({

@@ -805,7 +805,9 @@ pub fn table_value_hinted(
         Some(p) if p > 0.0 => t - (t / p).floor() * p,
         _ => t,
     };
-    if t <= time[0] {
+    // right-continuous: at the first knot the slope is the first interval's (a ramp that starts
+    // at the run's start is a ramp there, for (T1)'s dp/dt and the integrator's first step)
+    if t < time[0] {
         return (values[0], 0.0);
     }
     if t >= time[n - 1] {
@@ -861,5 +863,21 @@ mod tests {
             table_value(&t, &v, Interpolation::Linear, Some(20.0), 25.0).0,
             2.0
         );
+    }
+
+    /// Right-continuous at the first knot: a ramp that starts there has its slope there (an
+    /// imposed pressure's dp/dt at the run's start), and before the table the value holds.
+    #[test]
+    fn table_slope_at_the_first_knot_is_the_first_intervals() {
+        let t = [0.0, 10.0, 20.0];
+        let v = [1.0, 3.0, 2.0];
+        assert_eq!(table_value(&t, &v, Interpolation::Linear, None, 0.0), (1.0, 0.2));
+        assert_eq!(table_value(&t, &v, Interpolation::Linear, None, -1.0), (1.0, 0.0));
+        // a periodic table wraps to its first knot with the first interval's slope
+        assert_eq!(
+            table_value(&t, &v, Interpolation::Linear, Some(20.0), 20.0),
+            (1.0, 0.2)
+        );
+        assert!(table_value(&t, &v, Interpolation::Cubic, None, 0.0).1 > 0.0);
     }
 }

@@ -526,9 +526,16 @@ impl Ctx<'_> {
         self.acc.ledger[self.element][account::THROUGHPUT] += q.abs();
     }
 
-    /// Through-flow of fluid node `i` so far (kg/s): complete for phase-2 components.
+    /// Through-flow of fluid node `i` so far (kg/s): complete for phase-3 components.
     pub fn throughflow(&self, i: usize) -> f64 {
         self.acc.throughflow[i]
+    }
+
+    /// Net inflow of fluid node `i` so far: mass (kg/s) and energy (W, advected enthalpy, heat
+    /// and work). Complete for a component that declares `i` in
+    /// [`Component::net_inflow_reads`] (the circuit checks no later component writes there).
+    pub fn net_inflow(&self, i: usize) -> (f64, f64) {
+        (self.acc.mass[i], self.acc.energy[i])
     }
 
     /// Whether outputs are being recorded in this evaluation.
@@ -560,10 +567,22 @@ pub trait Component: Send + Sync {
     }
     /// Volumes it drives: (fluid node, V (m³), dV/dt (m³/s)).
     fn drive_volumes(&self, _t: f64, _signals: &[f64], _defs: &[Signal], _out: &mut Vec<(usize, f64, f64)>) {}
-    /// Evaluation phase: 1 for most; 2 for components that read the through-flow of a lump
-    /// (correlation ties, the cooler), evaluated after every flow is known.
+    /// Evaluation phase: 1 for most; 2 for balance flows, which read the net inflow of their
+    /// source lump ([`Component::net_inflow_reads`]) after every phase-1 flow; 3 for
+    /// components that read the through-flow of a lump (correlation ties, the cooler),
+    /// evaluated after every flow is known.
     fn phase(&self) -> u8 {
         1
+    }
+    /// The fluid nodes whose net inflow (from the components of earlier phases) it reads: a
+    /// balance flow's source lump. No component of its phase or later may write there.
+    fn net_inflow_reads(&self) -> Vec<usize> {
+        Vec::new()
+    }
+    /// The ports it writes into (heat, flow): all of [`Component::ports`] unless it only reads
+    /// some (the cooler reads its inlet lump's temperature).
+    fn writes(&self) -> Vec<Port> {
+        self.ports()
     }
     /// Add its flows.
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError>;
@@ -716,6 +735,9 @@ struct ColumnScratch {
     volumes: Vec<(usize, f64, f64)>,
     /// Net inflows at the base point, per node.
     mass: Vec<f64>,
+    /// Net inflows at the base point from the components of earlier phases than a balance
+    /// flow, at the nodes whose net inflow it reads (mass, energy).
+    early: Vec<[f64; 2]>,
     energy: Vec<f64>,
     heat: Vec<f64>,
     throughflow: Vec<f64>,
@@ -962,10 +984,9 @@ impl System {
             }
         }
         self.quad_map = map;
-        self.phase_order = (0..nc)
-            .filter(|&k| self.components[k].phase() == 1)
-            .chain((0..nc).filter(|&k| self.components[k].phase() != 1))
-            .collect();
+        let mut order: Vec<usize> = (0..nc).collect();
+        order.sort_by_key(|&k| (self.components[k].phase(), k));
+        self.phase_order = order;
     }
 
     fn node_states(&self, port: Port) -> Vec<usize> {
@@ -1023,8 +1044,9 @@ impl System {
             all_writes.push(writes);
             all_reads.push(reads);
         }
-        // a phase-2 component reads the through-flow of its lumps, so it reads what every
-        // phase-1 component at those lumps reads
+        // a later-phase component reads the through-flow (or the net inflow) of its lumps, so
+        // it reads what every earlier-phase component at those lumps reads (in phase order,
+        // so the reads of a phase-2 balance flow reach the phase-3 ties at its lumps)
         let fluid_ports = |k: usize| -> Vec<usize> {
             let ports = self.components[k].ports();
             ports
@@ -1036,20 +1058,28 @@ impl System {
                 .collect()
         };
         let nc = self.components.len();
+        let mut by_phase: Vec<usize> = (0..nc).collect();
+        by_phase.sort_by_key(|&k| (self.components[k].phase(), k));
         let mut at_lump: Vec<Vec<usize>> = vec![Vec::new(); self.fluid_nodes.len()];
-        for k in (0..nc).filter(|&k| self.components[k].phase() == 1) {
+        for &k in &by_phase {
+            let phase = self.components[k].phase();
+            if phase > 1 {
+                let mut extra = Vec::new();
+                for i in fluid_ports(k) {
+                    for &k1 in at_lump[i]
+                        .iter()
+                        .filter(|&&k1| self.components[k1].phase() < phase)
+                    {
+                        extra.extend_from_slice(&all_reads[k1]);
+                    }
+                }
+                all_reads[k].extend(extra);
+                all_reads[k].sort_unstable();
+                all_reads[k].dedup();
+            }
             for i in fluid_ports(k) {
                 at_lump[i].push(k);
             }
-        }
-        for k in (0..nc).filter(|&k| self.components[k].phase() != 1) {
-            let mut extra = Vec::new();
-            for i in fluid_ports(k) {
-                for &k1 in &at_lump[i] {
-                    extra.extend_from_slice(&all_reads[k1]);
-                }
-            }
-            all_reads[k].extend(extra);
         }
         for (k, (writes, mut reads)) in all_writes.into_iter().zip(all_reads).enumerate() {
             add_block(&writes, &reads, &mut cols);
@@ -1571,7 +1601,29 @@ impl System {
         cs.d_heat.resize(nt, 0.0);
         cs.base.resize(*self.columns.offset.last().unwrap_or(&0), 0.0);
         let mut base = std::mem::take(&mut cs.base);
-        for k in 0..self.components.len() {
+        cs.early.clear();
+        cs.early.resize(nf, [0.0; 2]);
+        // in phase order: a balance flow's net inflow sums the earlier phases' contributions
+        for &k in &self.phase_order {
+            let reads = self.components[k].net_inflow_reads();
+            if !reads.is_empty() {
+                let phase = self.components[k].phase();
+                for &i in &reads {
+                    cs.early[i] = [0.0; 2];
+                }
+                for (k1, ports) in self.columns.fluid_ports.iter().enumerate() {
+                    if self.components[k1].phase() >= phase {
+                        continue;
+                    }
+                    for (q, i) in ports.iter().enumerate() {
+                        if reads.contains(i) {
+                            let a = self.columns.offset[k1] + 3 * q;
+                            cs.early[*i][0] += base[a];
+                            cs.early[*i][1] += base[a + 1];
+                        }
+                    }
+                }
+            }
             let range = self.columns.offset[k]..self.columns.offset[k + 1];
             self.component_contribution(k, cs, &mut base[range])?;
         }
@@ -1589,11 +1641,23 @@ impl System {
     ) -> Result<(), EvalError> {
         let plan = &self.columns;
         let c = &self.components[k];
+        let reads = c.net_inflow_reads();
         let local = &mut cs.local;
+        // what the net inflows are before the component adds its own (zero but where it reads
+        // them: a balance flow sees its source's inflows as the column moved them)
+        let before = |i: usize| -> [f64; 2] {
+            if reads.contains(&i) {
+                [
+                    cs.early[i][0] + cs.d_fluid[i][0],
+                    cs.early[i][1] + cs.d_fluid[i][1],
+                ]
+            } else {
+                [0.0; 2]
+            }
+        };
         for &i in &plan.fluid_ports[k] {
-            local.mass[i] = 0.0;
-            local.energy[i] = 0.0;
-            // through-flows so far: the base point's, moved by the column's phase-1 components
+            [local.mass[i], local.energy[i]] = before(i);
+            // through-flows so far: the base point's, moved by the column's earlier-phase components
             local.throughflow[i] = cs.throughflow[i] + cs.d_fluid[i][2];
         }
         for &j in &plan.thermal_ports[k] {
@@ -1623,8 +1687,9 @@ impl System {
         });
         let mut q = 0;
         for &i in &plan.fluid_ports[k] {
-            out[q] = local.mass[i];
-            out[q + 1] = local.energy[i];
+            let [m0, e0] = before(i);
+            out[q] = local.mass[i] - m0;
+            out[q + 1] = local.energy[i] - e0;
             out[q + 2] = local.throughflow[i] - (cs.throughflow[i] + cs.d_fluid[i][2]);
             q += 3;
         }
@@ -1639,7 +1704,7 @@ impl System {
     /// Element-wise finite differences, step 2: the change `Δf` (pairs of row and change,
     /// not divided by the step) when the unknowns in `delta` (all of one node, component or
     /// signal; pairs of unknown and change) move from the point [`System::prepare_columns`]
-    /// kept. Phase-2 components see the through-flows as the column's phase-1 components
+    /// kept. Later-phase components see the through-flows (and a balance flow the net inflows) as the column's earlier-phase components
     /// moved them.
     pub fn column_difference(
         &mut self,
@@ -1847,37 +1912,15 @@ impl System {
             }
             FluidKind::OpenTank { .. } => [dm, de],
             FluidKind::Imposed { paper_compat, .. } => {
-                let (p, tt) = (st.p, st.t);
-                let v = 1.0 / st.rho;
-                let beta = props.expansion(p, tt);
-                // (T1): ρVc_p dT/dt = Σṁ_in (h_in − h) + Q + P + βTV dp/dt
-                let dtdt = if *paper_compat {
-                    (de - st.h * dm) / (st.mass * props.specific_heat_cv(p, tt))
-                } else {
-                    (de - st.h * dm + beta * tt * st.volume * st.dpdt) / (st.mass * st.cp)
-                };
-                // the unknown U = (V/v) h − p V: its exact rate along (T(t), p(t), V(t))
-                let (vt, vp) = (
-                    props.volume_temperature_derivative(p, tt),
-                    props.volume_pressure_derivative(p, tt),
-                );
-                let (ht, hp) = (st.cp, props.enthalpy_pressure_derivative(p, tt));
-                let dv = vt * dtdt + vp * st.dpdt;
-                let dh = ht * dtdt + hp * st.dpdt;
-                let de_dt = st.dvdt * st.h / v + st.volume * (dh * v - st.h * dv) / (v * v)
-                    - st.dpdt * st.volume
-                    - p * st.dvdt;
+                let r = imposed_rates(props, st, *paper_compat, dm, de);
                 if ledger.is_some() {
-                    // exchange with the pressure source: dU/dt − (E_in − p dV/dt)
-                    let w = -p * st.dvdt;
-                    let x = de_dt - de - w;
-                    let dm_src = st.dvdt / v - st.volume * dv / (v * v) - dm;
+                    let w = -st.p * st.dvdt;
                     book[account::BOUNDARY] = w;
-                    book[account::ADVECTED] = x;
-                    book[account::MASS] = dm_src;
-                    book[account::THROUGHPUT] = w.abs() + x.abs();
+                    book[account::ADVECTED] = r.source_energy_w;
+                    book[account::MASS] = r.source_mass_kg_per_s;
+                    book[account::THROUGHPUT] = w.abs() + r.source_energy_w.abs();
                 }
-                [de_dt, 0.0]
+                [r.du_dt_w, 0.0]
             }
             FluidKind::Junction => {
                 let eps = self.settings.junction_regularisation_kg_per_s;
@@ -2087,6 +2130,53 @@ impl System {
             }
         }
         (e, m)
+    }
+}
+
+/// The rates of an imposed-pressure lump (PHYSICS.md 1.4, (T1)) at state `st` with net
+/// inflows `dm` (kg/s) and `de` (W, advected enthalpy, heat and shaft work).
+#[derive(Debug, Clone, Copy)]
+pub struct ImposedRates {
+    /// dU/dt along (T(t), p(t), V(t)) (W): the rate of the lump's unknown.
+    pub du_dt_w: f64,
+    /// Mass the pressure source supplies (kg/s): dm/dt − Σṁ_in.
+    pub source_mass_kg_per_s: f64,
+    /// Energy the pressure source supplies (W): dU/dt − (E_in − p dV/dt).
+    pub source_energy_w: f64,
+}
+
+/// (T1) `ρVc_p dT/dt = Σṁ_in (h_in − h) + Q + P + βTV dp/dt` (or the c_v form of [E] with
+/// `paper_compat`), then the exact rates of U = (V/v) h − p V and of m = V/v along the
+/// imposed p(t) and V(t). Affine in `(dm, de)` at a given state (the element-wise Jacobian and
+/// the balance flow rely on it).
+pub fn imposed_rates(
+    props: &dyn Fluid,
+    st: &FluidState,
+    paper_compat: bool,
+    dm: f64,
+    de: f64,
+) -> ImposedRates {
+    let (p, tt) = (st.p, st.t);
+    let v = 1.0 / st.rho;
+    let dtdt = if paper_compat {
+        (de - st.h * dm) / (st.mass * props.specific_heat_cv(p, tt))
+    } else {
+        let beta = props.expansion(p, tt);
+        (de - st.h * dm + beta * tt * st.volume * st.dpdt) / (st.mass * st.cp)
+    };
+    let (vt, vp) = (
+        props.volume_temperature_derivative(p, tt),
+        props.volume_pressure_derivative(p, tt),
+    );
+    let (ht, hp) = (st.cp, props.enthalpy_pressure_derivative(p, tt));
+    let dv = vt * dtdt + vp * st.dpdt;
+    let dh = ht * dtdt + hp * st.dpdt;
+    let du_dt_w =
+        st.dvdt * st.h / v + st.volume * (dh * v - st.h * dv) / (v * v) - st.dpdt * st.volume - p * st.dvdt;
+    ImposedRates {
+        du_dt_w,
+        source_mass_kg_per_s: st.dvdt / v - st.volume * dv / (v * v) - dm,
+        source_energy_w: du_dt_w - de + p * st.dvdt,
     }
 }
 

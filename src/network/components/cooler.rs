@@ -8,7 +8,7 @@
 //! `size_scale` multiplies k (a cooler of another area at the regressed coefficients per area).
 //! The heat leaves the cooler's oil lump to the air node. T_in is the temperature of the lump
 //! that feeds the cooler (`inlet`), Q and ṁ the through-flow of the cooler lump (evaluated after
-//! all flows, phase 2). The normalisations are parameters (PHYSICS.md 7.5: configurable).
+//! all flows, phase 3). The normalisations are parameters (PHYSICS.md 7.5: configurable).
 
 use crate::network::bdf::EvalError;
 use crate::network::port::Port;
@@ -52,7 +52,10 @@ impl Component for Cooler {
         super::signal_list(&[self.fan_pressure_pa])
     }
     fn phase(&self) -> u8 {
-        2
+        3
+    }
+    fn writes(&self) -> Vec<Port> {
+        vec![Port::Fluid(self.lump), self.air]
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let st = ctx.fluid[self.lump];

@@ -3,6 +3,7 @@
 //! [`Ctx`](super::system::Ctx) methods, so the sign convention of [`super::port`] holds
 //! throughout.
 
+pub mod balance_flow;
 pub mod check_valve;
 pub mod conductor;
 pub mod convection;

@@ -125,7 +125,7 @@ impl Component for Tie {
     fn phase(&self) -> u8 {
         match self.law {
             TieLaw::Fixed(_) => 1,
-            TieLaw::Duct { .. } => 2,
+            TieLaw::Duct { .. } => 3,
         }
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
