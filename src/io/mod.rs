@@ -42,7 +42,11 @@ fn temp_path(path: &Path) -> PathBuf {
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
         .unwrap_or_default();
-    path.with_file_name(format!(".{name}.tmp-{}", std::process::id()))
+    // unique per call: two threads of one process may write the same file (the last rename
+    // wins, and a reader sees one whole file or the other)
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let k = NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    path.with_file_name(format!(".{name}.tmp-{}-{k}", std::process::id()))
 }
 
 /// Errors reading a user's input file (specs, lump files): each names the file and, for bad

@@ -1783,6 +1783,10 @@ fn read_csv_files(
         if let Some(spec) = get("generator") {
             let spec_path = base.join(&spec);
             let place = format!("signal[{i}].generator");
+            // circuits loaded on several threads (a sweep, the tests) regenerate one at a time:
+            // the second finds the first's file current
+            static GENERATING: std::sync::Mutex<()> = std::sync::Mutex::new(());
+            let _one_at_a_time = GENERATING.lock().unwrap_or_else(|e| e.into_inner());
             let stale = match (std::fs::metadata(&path), std::fs::metadata(&spec_path)) {
                 (Err(_), _) => true,
                 (Ok(out), Ok(sp)) => match (out.modified(), sp.modified()) {
