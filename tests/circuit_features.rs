@@ -587,3 +587,96 @@ fn a_balance_flow_needs_an_imposed_source_that_no_later_component_writes() {
     let e = bad(film, "component 'film'");
     assert!(e.contains("writes into lump 'line'"), "{e}");
 }
+
+#[test]
+fn a_measure_signal_follows_a_lumps_volume_and_sets_a_film_area() {
+    // An open tank filled at 1e-5 m³/s from a plenum: its volume rises by Q t (at the feed's
+    // temperature, so at constant density), and a `measure` signal maps it to a wetted area
+    // A = 10 V + 0.02 m² (a 0.1 m square tank: 4 sides of 0.1 m over its 0.01 m² section, plus the
+    // bottom). The film's UA reads that area: UA/A is the film coefficient, the same at every
+    // output while the flow and temperature are steady (the 1 bar throttling of the feed warms
+    // the tank by mK, which moves the oil properties by 4e-6).
+    let d = tempdir("measure");
+    std::fs::write(
+        d.join("main.toml"),
+        r#"
+[circuit]
+fluid = "hlp32"
+[simulation]
+until_s = 100.0
+output_interval_s = 10.0
+[[lump]]
+name = "feed"
+type = "plenum"
+pressure_pa = 2e5
+temperature_k = 300.0
+[[lump]]
+name = "tank"
+type = "open-tank"
+pressure_pa = 101325.0
+volume_m3 = 1e-3
+temperature_k = 300.0
+[[component]]
+name = "fill"
+type = "volume-flow"
+from = "feed"
+to = "tank"
+volume_flow_m3_per_s = 1e-5
+[[node]]
+name = "wall"
+type = "boundary"
+temperature_k = 300.0
+[[signal]]
+name = "area"
+type = "measure"
+measure = "tank.volume_m3"
+gain = 10.0
+offset = 0.02
+[[component]]
+name = "film"
+type = "tie"
+lump = "tank"
+node = "wall"
+correlation = "duct"
+diameter_m = 0.1
+length_m = 0.1
+wetted_area_m2 = "area"
+"#,
+    )
+    .unwrap();
+    let (_, r) = run_file(&d.join("main.toml"));
+    for t in [0.0, 50.0, 100.0] {
+        let v = at(&r, "tank.volume_m3", t);
+        // the volume the feed has brought (the feed and the tank are at one temperature; the
+        // plenum's 2 bar against the tank's 1 atm changes the density by 1e-4)
+        assert!((v - (1e-3 + 1e-5 * t)).abs() < 2e-4 * v, "t = {t} s: V = {v}");
+        let a = at(&r, "area.value", t);
+        assert!(
+            (a - (10.0 * v + 0.02)).abs() < 1e-12,
+            "t = {t} s: A = {a} for V = {v}"
+        );
+    }
+    let h = |t: f64| at(&r, "film.ua_w_per_k", t) / at(&r, "area.value", t);
+    assert!(
+        (h(100.0) / h(50.0) - 1.0).abs() < 1e-4,
+        "{} {}",
+        h(50.0),
+        h(100.0)
+    );
+    // the area from 0.031 m² (10 s) to 0.04 m² (100 s): UA follows it at one film coefficient
+    let ua = at(&r, "film.ua_w_per_k", 100.0) / at(&r, "film.ua_w_per_k", 10.0);
+    let area = at(&r, "area.value", 100.0) / at(&r, "area.value", 10.0);
+    assert!(
+        (ua / area - 1.0).abs() < 1e-4 && area > 1.25,
+        "UA x{ua}, area x{area}"
+    );
+    // a measure of something that is no lump's volume names the field and what it accepts
+    let text = std::fs::read_to_string(d.join("main.toml"))
+        .unwrap()
+        .replace("tank.volume_m3", "wall.volume_m3");
+    let e = circuit::parse(&text, &d.join("main.toml"), &BTreeMap::new())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("measure") && e.contains("wall.volume_m3"), "{e}");
+}

@@ -14,7 +14,7 @@
 //!
 //! [[signal]]                      # inputs and controls (signal.rs)
 //! name = "speed"
-//! type = "table"                  # constant | table | csv | sine | gain | sum | product | abs | max | min | rate | duty-cycle | pid | threshold
+//! type = "table"                  # constant | table | csv | sine | gain | sum | product | abs | max | min | rate | measure | duty-cycle | pid | threshold
 //! time_s = [0, 10]
 //! values = [0, 300]
 //!
@@ -1732,7 +1732,7 @@ fn volume_law(f: &mut Fields) -> Result<VolumeLaw, CircuitError> {
 
 fn measure(f: &mut Fields, names: &Names) -> Result<Measure, CircuitError> {
     let s = f.req_string("measure")?;
-    let (obj, var) = s.rsplit_once('.').ok_or_else(|| f.err("measure", format!("'{s}': expected 'lump.temperature_k', 'lump.pressure_pa', 'node.temperature_k' or 'signal.value'")))?;
+    let (obj, var) = s.rsplit_once('.').ok_or_else(|| f.err("measure", format!("'{s}': expected 'lump.temperature_k', 'lump.pressure_pa', 'lump.volume_m3', 'node.temperature_k' or 'signal.value'")))?;
     match var {
         "temperature_k" => {
             if let Some(&i) = names.lumps.get(obj) {
@@ -1745,6 +1745,11 @@ fn measure(f: &mut Fields, names: &Names) -> Result<Measure, CircuitError> {
         "pressure_pa" => {
             if let Some(&i) = names.lumps.get(obj) {
                 return Ok(Measure::FluidPressure(i));
+            }
+        }
+        "volume_m3" => {
+            if let Some(&i) = names.lumps.get(obj) {
+                return Ok(Measure::FluidVolume(i));
             }
         }
         "value" => {
@@ -1948,6 +1953,11 @@ fn read_signal(
         "abs" => SignalKind::Abs {
             input: f.signal("input", names)?,
         },
+        "measure" => SignalKind::Measured {
+            measured: measure(f, names)?,
+            gain: f.opt("gain", Dimension::NONE)?.unwrap_or(1.0),
+            offset: f.opt("offset", Dimension::NONE)?.unwrap_or(0.0),
+        },
         "rate" => SignalKind::Rate {
             input: f.signal("input", names)?,
         },
@@ -2016,7 +2026,7 @@ fn read_signal(
         other => {
             return Err(f.err(
                 "type",
-                format!("unknown signal type '{other}' (known: constant, table, csv, sine, gain, sum, product, abs, max, min, rate, duty-cycle, pid, threshold)"),
+                format!("unknown signal type '{other}' (known: constant, table, csv, sine, gain, sum, product, abs, max, min, rate, measure, duty-cycle, pid, threshold)"),
             ))
         }
     })

@@ -45,6 +45,9 @@ pub enum Measure {
     FluidPressure(usize),
     /// Thermal node temperature (K).
     ThermalTemperature(usize),
+    /// Fluid lump volume (m³): an open tank's oil at its level, an accumulator's oil, a
+    /// cylinder chamber.
+    FluidVolume(usize),
     /// Another signal.
     Signal(usize),
 }
@@ -135,6 +138,16 @@ pub enum SignalKind {
         /// Input signals.
         inputs: Vec<usize>,
     },
+    /// `gain · measured + offset`: a state of the network as a signal (a wetted area that
+    /// follows a tank's level: `gain` the wall perimeter over the section, `offset` the bottom).
+    Measured {
+        /// What it reads.
+        measured: Measure,
+        /// Gain (units of the output per unit of the measure).
+        gain: f64,
+        /// Offset (units of the output).
+        offset: f64,
+    },
     /// `d input/dt` (a piston speed from a measured position trace).
     Rate {
         /// Input signal.
@@ -223,6 +236,7 @@ fn measure(m: Measure, ctx: &SignalContext) -> f64 {
         Measure::FluidTemperature(i) => ctx.fluid[i].t,
         Measure::FluidPressure(i) => ctx.fluid[i].p,
         Measure::ThermalTemperature(j) => ctx.thermal[j],
+        Measure::FluidVolume(i) => ctx.fluid[i].volume,
         Measure::Signal(k) => ctx.signals[k],
     }
 }
@@ -264,11 +278,13 @@ impl Signal {
                 sample_period_s: None,
                 ..
             } => Some(*measured),
-            SignalKind::Threshold { measured, .. } => Some(*measured),
+            SignalKind::Threshold { measured, .. } | SignalKind::Measured { measured, .. } => Some(*measured),
             _ => None,
         };
         match m {
-            Some(Measure::FluidTemperature(i)) | Some(Measure::FluidPressure(i)) => vec![Port::Fluid(i)],
+            Some(Measure::FluidTemperature(i) | Measure::FluidPressure(i) | Measure::FluidVolume(i)) => {
+                vec![Port::Fluid(i)]
+            }
             Some(Measure::ThermalTemperature(j)) => vec![Port::Thermal(j)],
             _ => Vec::new(),
         }
@@ -300,6 +316,10 @@ impl Signal {
                 }
             }
             SignalKind::Threshold {
+                measured: Measure::Signal(k),
+                ..
+            }
+            | SignalKind::Measured {
                 measured: Measure::Signal(k),
                 ..
             } => v.push(*k),
@@ -370,6 +390,11 @@ impl Signal {
             }
             SignalKind::Product { inputs } => inputs.iter().map(|&k| ctx.signals[k]).product(),
             SignalKind::Abs { input } => ctx.signals[*input].abs(),
+            SignalKind::Measured {
+                measured,
+                gain,
+                offset,
+            } => gain * measure(*measured, ctx) + offset,
             SignalKind::Max { inputs } => inputs
                 .iter()
                 .map(|&k| ctx.signals[k])
