@@ -292,3 +292,47 @@ fn the_measured_lp_mode_reproduces_the_predictive_run_from_its_pressure_trace() 
         lp.advected_energy_in_j
     );
 }
+
+/// Every shipped excavator case on the 45-minute cycle loads (a part or parameter that went
+/// missing fails here, not in a user's run; long.toml, the same machine on a 180-minute cycle
+/// whose 300 MB input would be generated, is left out), and the valve-block modes of PHYSICS.md 2.2 item 3 are the parts they
+/// name: the drilled solid block (two 16 mm passages, 0.0603 L each, a 25.56 kg block on 5
+/// exposed faces) in the recommended cases and [E]'s hollow cube (half of the 0.13 m cube's
+/// inside per line, 1.0985 L, a 9.25 kg shell on 6 faces) in paper_compat.toml.
+#[test]
+fn every_excavator_case_loads_with_its_valve_block_mode() {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/excavator");
+    for (case, cube) in [
+        ("circuit.toml", false),
+        ("golden.toml", false),
+        ("measured_lp.toml", false),
+        ("paper_compat.toml", true),
+    ] {
+        let c = circuit::load(&dir.join(case)).unwrap_or_else(|e| panic!("{case}: {e}"));
+        let sys = &c.system;
+        let lump = sys
+            .fluid_nodes
+            .iter()
+            .find(|n| n.name == "boom_vb_a")
+            .expect("boom_vb_a");
+        let volume = match &lump.kind {
+            lumpkit::network::system::FluidKind::Imposed {
+                volume: lumpkit::network::system::VolumeLaw::Fixed(v),
+                ..
+            } => *v,
+            other => panic!("{case}: boom_vb_a is {other:?}"),
+        };
+        let bottom = sys.components.iter().any(|k| k.name() == "boom_block.bottom");
+        if cube {
+            assert!(
+                (volume - 1.0985e-3).abs() < 1e-9 && bottom,
+                "{case}: {volume} m3, bottom face {bottom}"
+            );
+        } else {
+            assert!(
+                (volume - 6.0319e-5).abs() < 1e-9 && !bottom,
+                "{case}: {volume} m3, bottom face {bottom}"
+            );
+        }
+    }
+}
