@@ -1057,11 +1057,8 @@ impl System {
                 })
                 .collect()
         };
-        let nc = self.components.len();
-        let mut by_phase: Vec<usize> = (0..nc).collect();
-        by_phase.sort_by_key(|&k| (self.components[k].phase(), k));
         let mut at_lump: Vec<Vec<usize>> = vec![Vec::new(); self.fluid_nodes.len()];
-        for &k in &by_phase {
+        for &k in &self.phase_order {
             let phase = self.components[k].phase();
             if phase > 1 {
                 let mut extra = Vec::new();
@@ -1704,8 +1701,8 @@ impl System {
     /// Element-wise finite differences, step 2: the change `Δf` (pairs of row and change,
     /// not divided by the step) when the unknowns in `delta` (all of one node, component or
     /// signal; pairs of unknown and change) move from the point [`System::prepare_columns`]
-    /// kept. Later-phase components see the through-flows (and a balance flow the net inflows) as the column's earlier-phase components
-    /// moved them.
+    /// kept. Later-phase components see the through-flows (and a balance flow the net
+    /// inflows) as the column's earlier-phase components moved them.
     pub fn column_difference(
         &mut self,
         delta: &[(usize, f64)],
