@@ -115,10 +115,17 @@ fn bench(label: &str, text: &str, target_s: f64) {
 }
 
 fn main() {
-    // `bench_network LOOPS HOURS` runs only the switching network of LOOPS x 20 lumps.
+    // `bench_network LOOPS HOURS` runs only the switching network of LOOPS x 20 lumps;
+    // `bench_network --write LOOPS HOURS` prints that circuit (for `lumpkit simulate`).
     let args: Vec<String> = std::env::args().collect();
     if args.len() == 2 && args[1] == "--write-stiff-loop" {
         print!("{}", circuit_text(1, 20, 10.0, false));
+        return;
+    }
+    if args.len() == 4 && args[1] == "--write" {
+        let loops: usize = args[2].parse().unwrap_or(50);
+        let hours: f64 = args[3].parse().unwrap_or(1.0);
+        print!("{}", circuit_text(loops, 20, hours, true));
         return;
     }
     if args.len() == 3 {

@@ -1058,7 +1058,10 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
     }
     let max_step_s = sf.opt("max_step_s", Dimension::TIME)?.unwrap_or(f64::INFINITY);
     let max_order = sf.opt("max_order", Dimension::NONE)?.unwrap_or(5.0) as usize;
-    let mut settings = NetworkSettings::default();
+    let mut settings = NetworkSettings {
+        rtol,
+        ..NetworkSettings::default()
+    };
     if let Some(a) = sf.opt("atol_temperature_k", Dimension::TEMPERATURE)? {
         settings.atol_temperature_k = a;
     }

@@ -455,6 +455,8 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
     let _sequential = SequentialLinearAlgebra::new();
     let t0 = settings.start_s;
     let t_end = settings.until_s;
+    // the pressure resolution the components' upwind bands follow
+    sys.settings.rtol = settings.bdf.rtol;
     let columns = columns(sys);
     let nq = sys.n_quadrature();
     let mut rec = Recorder {

@@ -134,8 +134,9 @@ pub struct FluidNode {
     pub first_state: usize,
 }
 
-/// Upwinding is smoothed over `|Δp| < 10 Pa` (path properties, and the enthalpy carried by
-/// pressure-driven paths: tubes, orifices, check valves) and `|ṁ| < 1e-7 kg/s` (the enthalpy
+/// Upwinding is smoothed over `|Δp| < 10 Pa` (the enthalpy carried by pressure-driven paths:
+/// tubes, orifices, check valves), over `|Δp|` below the pressure resolution, at least 10 Pa
+/// (their density and viscosity, see [`Ctx::upwind_band`]) and `|ṁ| < 1e-7 kg/s` (the enthalpy
 /// carried by set-flow devices and pumps): a hard switch puts a kink in the law exactly at its
 /// root when a flow reverses (thermal expansion in a still circuit does that all the time), and
 /// simplified Newton does not converge on a kink. Inside the bands the carried quantity is a
@@ -150,6 +151,17 @@ pub struct FluidNode {
 /// direction the pressures cannot resolve. It changes a flow of 0.08 kg/s through 0.3 m of
 /// 23 mm tube (80 Pa, laminar) not at all. Measured on the TVC mission (1,000 s): 1 Pa / 1e-7
 /// kg/s by ṁ: 8,016 steps, 50 s; 10 Pa by Δp: 2,467 steps, 8 s.
+///
+/// The band of the properties (density and viscosity in a path's flow law) is the larger of
+/// 10 Pa and the pressure resolution at the path, `atol_pressure_pa + rtol max(p_a, p_b)`: at
+/// 22 MPa and rtol 1e-5 the pressures are resolved to 221 Pa, and a 10 Pa band there sat far
+/// inside what Newton's iterates move. Measured on the nominal TVC mission (`lumpkit simulate
+/// examples/tvc/circuit.toml`): 37,603 steps and 5,243 Newton failures with 10 Pa, 32,224 steps
+/// and 4,380 failures with the resolution; temperatures within 0.025 K of each other. The
+/// enthalpy keeps 10 Pa: with the resolution its band too, the TVC golden run (1,000 s) took
+/// 10 % fewer steps again but its HP lump temperatures moved 0.77 K from an rtol 1e-7
+/// reference (the accumulator neck passes 0.09 kg/s at 221 Pa, and a blended enthalpy carried
+/// by that much flow is a real heat flow), against 0.022 K with the properties' band alone.
 pub const UPWIND_BAND_PA: f64 = 10.0;
 /// See [`UPWIND_BAND_PA`].
 pub const UPWIND_BAND_KG_PER_S: f64 = 1e-7;
@@ -436,14 +448,32 @@ pub struct Ctx<'a> {
     thermal_external: &'a [bool],
     element: usize,
     outputs: Option<&'a mut Vec<f64>>,
+    resolution: PressureResolution,
+}
+
+/// How finely the run resolves pressures: `atol_pa + rtol p` (Pa).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PressureResolution {
+    /// Absolute part (Pa).
+    pub atol_pa: f64,
+    /// Relative part.
+    pub rtol: f64,
 }
 
 impl Ctx<'_> {
+    /// The Δp band (Pa) over which a pressure-driven path from `a` to `b` blends its two ends'
+    /// properties and enthalpy: the pressure resolution at the higher of the two pressures, at
+    /// least [`UPWIND_BAND_PA`].
+    pub fn upwind_band(&self, a: usize, b: usize) -> f64 {
+        let p = self.fluid[a].p.abs().max(self.fluid[b].p.abs());
+        UPWIND_BAND_PA.max(self.resolution.atol_pa + self.resolution.rtol * p)
+    }
+
     /// The pressure difference `p_a − p_b` (Pa) of a path from `a` to `b` and the density of
     /// its upstream lump (kg/m³).
     pub fn path_state(&self, a: usize, b: usize) -> (f64, f64) {
         let dp = self.fluid[a].p - self.fluid[b].p;
-        let w = upwind_weight(dp, UPWIND_BAND_PA);
+        let w = upwind_weight(dp, self.upwind_band(a, b));
         (dp, w * self.fluid[a].rho + (1.0 - w) * self.fluid[b].rho)
     }
 
@@ -457,7 +487,7 @@ impl Ctx<'_> {
     /// Mass flow `mdot` (kg/s) from `a` to `b` that the pressure difference `dp = p_a − p_b`
     /// drives (tubes, orifices, valves): the carried enthalpy is upwind by the sign of `dp`,
     /// blended inside `|dp| < UPWIND_BAND_PA`, where the direction of the flow is below the
-    /// resolution of the pressures (see [`UPWIND_BAND_PA`]).
+    /// resolution of the pressures (see [`UPWIND_BAND_PA`]; the enthalpy keeps the fixed band).
     pub fn pressure_driven_flow(&mut self, a: usize, b: usize, mdot: f64, dp: f64) {
         let w = upwind_weight(dp, UPWIND_BAND_PA);
         let h = w * self.fluid[a].h + (1.0 - w) * self.fluid[b].h;
@@ -610,6 +640,9 @@ pub struct NetworkSettings {
     pub atol_pressure_pa: f64,
     /// Junction energy-equation regularisation (kg/s) when no flow passes.
     pub junction_regularisation_kg_per_s: f64,
+    /// The integrator's relative tolerance (set by [`crate::network::run::run`]): with
+    /// `atol_pressure_pa` the pressure resolution that sets the upwind band.
+    pub rtol: f64,
 }
 
 impl Default for NetworkSettings {
@@ -618,6 +651,7 @@ impl Default for NetworkSettings {
             atol_temperature_k: 1e-5,
             atol_pressure_pa: 1.0,
             junction_regularisation_kg_per_s: 1e-9,
+            rtol: 1e-6,
         }
     }
 }
@@ -786,6 +820,14 @@ fn left_of_segment_end(t: f64, end_s: f64) -> f64 {
 }
 
 impl System {
+    /// The run's pressure resolution (see [`Ctx::upwind_band`]).
+    fn resolution(&self) -> PressureResolution {
+        PressureResolution {
+            atol_pa: self.settings.atol_pressure_pa,
+            rtol: self.settings.rtol,
+        }
+    }
+
     /// Assemble: number the unknowns, build the Jacobian pattern. Nodes and components must
     /// be complete.
     pub fn new(
@@ -1437,6 +1479,7 @@ impl System {
                 fluid_external: &self.fluid_external,
                 thermal_external: &self.thermal_external,
                 element: k,
+                resolution: self.resolution(),
                 outputs: if recording { Some(&mut outputs_by[k]) } else { None },
             };
             c.eval(&mut ctx).map_err(|e| EvalError {
@@ -1523,6 +1566,7 @@ impl System {
                     thermal_external: &self.thermal_external,
                     element: k,
                     outputs: None,
+                    resolution: self.resolution(),
                 };
                 c.check(&ctx).map_err(|e| EvalError {
                     message: format!("{}: {}", c.name(), e.message),
@@ -1678,6 +1722,7 @@ impl System {
             thermal_external: &self.thermal_external,
             element: k,
             outputs: None,
+            resolution: self.resolution(),
         };
         let r = c.eval(&mut ctx).map_err(|e| EvalError {
             message: format!("{}: {}", c.name(), e.message),

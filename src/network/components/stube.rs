@@ -123,7 +123,9 @@ impl TubeGeometry {
                 lo = m;
             }
             let mut next = m - r / d;
-            if !(next > lo && next < hi) {
+            // the bracket is closed: in laminar flow the root is `hi` itself, and an open
+            // bracket sent every such solve into 40 bisections towards it
+            if !(next >= lo && next <= hi) {
                 next = 0.5 * (lo + hi);
             }
             if (next - m).abs() <= 1e-13 * m.abs() {
@@ -138,7 +140,7 @@ impl TubeGeometry {
 
 /// Upstream density and viscosity of a path from `a` to `b` at pressure difference `dp`.
 pub fn upstream_properties(ctx: &Ctx, a: usize, b: usize, dp: f64) -> Result<(FluidState, f64), EvalError> {
-    let w = crate::network::system::upwind_weight(dp, crate::network::system::UPWIND_BAND_PA);
+    let w = crate::network::system::upwind_weight(dp, ctx.upwind_band(a, b));
     let mu_of = |s: &FluidState| {
         ctx.props.viscosity(s.p, s.t).ok_or_else(|| EvalError {
             message: format!("fluid '{}' has no viscosity model", ctx.props.name()),
@@ -151,7 +153,7 @@ pub fn upstream_properties(ctx: &Ctx, a: usize, b: usize, dp: f64) -> Result<(Fl
     if w <= 0.0 {
         return Ok((sb, mu_of(&sb)?));
     }
-    // inside the smoothing band: blended density and viscosity (see `UPWIND_BAND_PA`)
+    // inside the smoothing band: blended density and viscosity (see `Ctx::upwind_band`)
     let mut up = if dp >= 0.0 { sa } else { sb };
     up.rho = w * sa.rho + (1.0 - w) * sb.rho;
     Ok((up, w * mu_of(&sa)? + (1.0 - w) * mu_of(&sb)?))
