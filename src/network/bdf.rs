@@ -22,6 +22,7 @@
 //! Dense output (the interpolating polynomial of the last step) gives results at any time, so
 //! the output interval never changes the solution, and locates state events.
 
+use crate::network::static_lu::StaticLu;
 use faer::linalg::solvers::Solve;
 use faer::sparse::linalg::solvers::{Lu as SparseLu, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMat};
@@ -190,6 +191,8 @@ pub enum StepError {
 }
 
 enum Factor {
+    /// In [`Jacobian::static_lu`].
+    Static,
     Dense(DenseLu),
     Sparse(Box<SparseLu<usize, f64>>),
 }
@@ -258,6 +261,9 @@ struct Jacobian {
     colors: Vec<Vec<usize>>,
     symbolic: Option<SymbolicLu<usize>>,
     symbolic_matrix: Option<SymbolicSparseColMat<usize>>,
+    /// The fixed-order LU tried first ([`crate::network::static_lu`]); the pivoting LUs above
+    /// take a matrix it cannot pivot on its diagonal.
+    static_lu: StaticLu,
     /// First unknown of each coordinate block (see [`OdeSystem::coordinate_map`]).
     blocks: Vec<usize>,
     /// `block_of[j]`: the block that unknown `j` starts or ends, and which of the two it is.
@@ -324,6 +330,7 @@ impl Jacobian {
             (None, None)
         };
         let basis = vec![None; blocks.len()];
+        let static_lu = StaticLu::new(n, &col_ptr, &rows);
         Self {
             col_ptr,
             rows,
@@ -331,6 +338,7 @@ impl Jacobian {
             colors,
             symbolic,
             symbolic_matrix,
+            static_lu,
             blocks,
             block_of,
             basis,
@@ -426,6 +434,8 @@ pub struct Bdf {
     /// A ceiling on step growth where Newton last failed (s): the error test alone grows h
     /// ninefold into a step Newton cannot converge, and each failure costs a Jacobian.
     newton_ceiling_s: f64,
+    /// Factor the next Newton matrix with pivoting (see [`Bdf::factorize`]).
+    pivoting_next: bool,
     factor: Option<Factor>,
     factor_c: f64,
     gamma: [f64; MAX_ORDER + 2],
@@ -545,6 +555,7 @@ impl Bdf {
             jac_current: false,
             need_jacobian: true,
             newton_ceiling_s: f64::INFINITY,
+            pivoting_next: false,
             factor: None,
             factor_c: f64::NAN,
             gamma,
@@ -987,16 +998,28 @@ impl Bdf {
 
     fn factorize(&mut self, mass: &[f64], c: f64) -> Result<(), StepError> {
         let n = self.n;
-        let jac = &self.jac;
         self.stats.factorizations += 1;
-        let factor = if let (Some(sym), Some(smat)) = (&jac.symbolic, &jac.symbolic_matrix) {
-            let mut vals = vec![0.0; jac.values.len()];
+        let mut vals = vec![0.0; self.jac.values.len()];
+        {
+            let jac = &self.jac;
             for j in 0..n {
                 for k in jac.col_ptr[j]..jac.col_ptr[j + 1] {
                     let r = jac.rows[k];
                     vals[k] = -c * jac.values[k] + jac.mass_in_basis(mass, r, j);
                 }
             }
+        }
+        // the fixed pivot order first; a pivoting LU where it fails its pivot test, and for the
+        // one matrix after a Newton failure on a fresh Jacobian with the fixed order (so a
+        // growth the test let through cannot fail a step twice)
+        if !std::mem::take(&mut self.pivoting_next) && self.jac.static_lu.factor(&vals).is_ok() {
+            self.factor = Some(Factor::Static);
+            self.factor_c = c;
+            return Ok(());
+        }
+        self.jac.static_lu.record_fallback();
+        let jac = &self.jac;
+        let factor = if let (Some(sym), Some(smat)) = (&jac.symbolic, &jac.symbolic_matrix) {
             let mat = SparseColMatRef::new(smat.as_ref(), &vals);
             match SparseLu::try_new_with_symbolic(sym.clone(), mat) {
                 Ok(lu) => Factor::Sparse(Box::new(lu)),
@@ -1006,8 +1029,7 @@ impl Bdf {
             let mut a = Mat::<f64>::zeros(n, n);
             for j in 0..n {
                 for k in jac.col_ptr[j]..jac.col_ptr[j + 1] {
-                    let r = jac.rows[k];
-                    a[(r, j)] = -c * jac.values[k] + jac.mass_in_basis(mass, r, j);
+                    a[(jac.rows[k], j)] = vals[k];
                 }
             }
             Factor::Dense(DenseLu::new(a))
@@ -1019,10 +1041,14 @@ impl Bdf {
 
     fn solve(&self, rhs: &mut [f64]) {
         let n = rhs.len();
-        let b = faer::MatMut::from_column_major_slice_mut(rhs, n, 1);
         match self.factor.as_ref() {
-            Some(Factor::Dense(lu)) => lu.solve_in_place(b),
-            Some(Factor::Sparse(lu)) => lu.solve_in_place(b),
+            Some(Factor::Static) => self.jac.static_lu.solve_in_place(rhs),
+            Some(Factor::Dense(lu)) => {
+                lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1))
+            }
+            Some(Factor::Sparse(lu)) => {
+                lu.solve_in_place(faer::MatMut::from_column_major_slice_mut(rhs, n, 1))
+            }
             None => {}
         }
         // the matrix is M E − c J E: its solution is the change of the error coordinates
@@ -1213,6 +1239,7 @@ impl Bdf {
                 self.stats.newton_failures += 1;
                 // the Jacobian belongs to this predictor; the next one (a shorter step) may
                 // need its own
+                self.pivoting_next = self.jac_current && matches!(self.factor, Some(Factor::Static));
                 self.jac_current = false;
                 self.newton_ceiling_s = 0.75 * h;
                 let factor = 0.5;

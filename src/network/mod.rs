@@ -29,5 +29,6 @@ pub mod output;
 pub mod port;
 pub mod run;
 pub mod signal;
+pub mod static_lu;
 pub mod sweep;
 pub mod system;
