@@ -48,11 +48,20 @@ fn worst_column_disagreement(sys: &mut System, t: f64, y: &[f64]) -> (f64, Strin
             noise[r] = noise[r].max((fb[r] - f0[r]).abs());
         }
     }
+    // a disagreement counts relative to the larger of its column's and its row's largest
+    // entry: a column with no entries at all (an imposed case lump's energy at t = 13 s of the
+    // measured-LP excavator) holds only the round-off of the full differences (3e-10 in the
+    // accumulator's energy row, whose other entries are orders larger), which relative to
+    // that column alone reads as a 65 % error
+    let row_big: Vec<f64> = (0..n)
+        .map(|r| (0..n).fold(0.0f64, |a, j| a.max(full[j][r].abs())))
+        .collect();
     let mut worst = (0.0, String::new());
     for j in 0..n {
         let big = full[j].iter().fold(0.0f64, |a, x| a.max(x.abs()));
         for r in 0..n {
-            let e = ((ew[j][r] - full[j][r]).abs() - 10.0 * noise[r]).max(0.0) / big.max(1e-300);
+            let e =
+                ((ew[j][r] - full[j][r]).abs() - 10.0 * noise[r]).max(0.0) / big.max(row_big[r]).max(1e-300);
             if e > worst.0 {
                 worst = (
                     e,

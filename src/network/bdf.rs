@@ -722,6 +722,7 @@ impl Bdf {
         self.jac_current = false;
         self.need_jacobian = true;
         self.newton_ceiling_s = f64::INFINITY;
+        self.pivoting_next = false;
         self.last = None;
         self.stats.restarts += 1;
         Ok(())
@@ -998,6 +999,8 @@ impl Bdf {
 
     fn factorize(&mut self, mass: &[f64], c: f64) -> Result<(), StepError> {
         let n = self.n;
+        // no factor while this one is made: a failure leaves none, not a half-overwritten one
+        self.factor = None;
         self.stats.factorizations += 1;
         let mut vals = vec![0.0; self.jac.values.len()];
         {

@@ -33,8 +33,8 @@
 /// 2,601 of the TVC golden run's 3,032 factorizations back to pivoting, 1e-6 2,166, 1e-10 7.
 pub const PIVOT_THRESHOLD: f64 = 1e-10;
 
-/// A pivot failed the threshold test (or is zero or not finite): factor this matrix with
-/// pivoting instead.
+/// A pivot failed the threshold test (or is zero, or the matrix holds a value that is not
+/// finite): factor this matrix with pivoting instead.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct WeakPivot {
     /// Column (in the original numbering) whose pivot failed.
@@ -156,7 +156,8 @@ impl StaticLu {
         self.l_rows.len() + self.u_rows.len() + self.n
     }
 
-    /// How many factorizations failed the pivot test (see [`StaticLu::record_fallback`]).
+    /// How many factorizations the caller redid with pivoting ([`StaticLu::record_fallback`]:
+    /// failed pivot tests, and matrices the caller chose to pivot).
     pub fn fallbacks(&self) -> usize {
         self.fallbacks
     }
@@ -170,6 +171,16 @@ impl StaticLu {
     /// [`StaticLu::new`].
     pub fn factor(&mut self, values: &[f64]) -> Result<(), WeakPivot> {
         self.factored = false;
+        if let Some(q) = values.iter().position(|v| !v.is_finite()) {
+            let column = (0..self.n)
+                .find(|&k| {
+                    self.a_entries[self.a_ptr[k]..self.a_ptr[k + 1]]
+                        .iter()
+                        .any(|e| e.1 == q)
+                })
+                .map_or(0, |k| self.perm[k]);
+            return Err(WeakPivot { column });
+        }
         // the threshold test compares entries of one column, which sit in rows of different
         // units (a lump's mass balance in kg/s, its energy balance in W): on the rows scaled
         // to a largest entry of 1
@@ -249,7 +260,7 @@ impl StaticLu {
 }
 
 /// AMD order of the pattern of `A + Aᵀ` (faer's implementation of Amestoy, Davis & Duff).
-/// Falls back to the natural order if AMD reports an error (it does not for valid patterns).
+/// Falls back to the natural order if AMD reports an error (index overflow).
 fn amd_order(n: usize, col_ptr: &[usize], rows: &[usize]) -> Vec<usize> {
     use faer::sparse::linalg::amd;
     use faer::sparse::SymbolicSparseColMatRef;
@@ -270,9 +281,7 @@ fn amd_order(n: usize, col_ptr: &[usize], rows: &[usize]) -> Vec<usize> {
         ptr.push(idx.len());
     }
     let natural: Vec<usize> = (0..n).collect();
-    let Some(a) = SymbolicSparseColMatRef::new_checked(n, n, &ptr, None, &idx).into() else {
-        return natural;
-    };
+    let a = SymbolicSparseColMatRef::new_checked(n, n, &ptr, None, &idx);
     let (mut perm, mut perm_inv) = (vec![0usize; n], vec![0usize; n]);
     let mut buf = faer::dyn_stack::MemBuffer::new(amd::order_scratch::<usize>(n, idx.len()));
     match amd::order(

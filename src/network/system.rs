@@ -462,8 +462,8 @@ pub struct PressureResolution {
 
 impl Ctx<'_> {
     /// The Δp band (Pa) over which a pressure-driven path from `a` to `b` blends its two ends'
-    /// properties and enthalpy: the pressure resolution at the higher of the two pressures, at
-    /// least [`UPWIND_BAND_PA`].
+    /// density and viscosity (not the enthalpy it carries: that band stays [`UPWIND_BAND_PA`]):
+    /// the pressure resolution at the higher of the two pressures, at least [`UPWIND_BAND_PA`].
     pub fn upwind_band(&self, a: usize, b: usize) -> f64 {
         let p = self.fluid[a].p.abs().max(self.fluid[b].p.abs());
         UPWIND_BAND_PA.max(self.resolution.atol_pa + self.resolution.rtol * p)

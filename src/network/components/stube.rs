@@ -141,6 +141,12 @@ impl TubeGeometry {
 /// Upstream density and viscosity of a path from `a` to `b` at pressure difference `dp`.
 pub fn upstream_properties(ctx: &Ctx, a: usize, b: usize, dp: f64) -> Result<(FluidState, f64), EvalError> {
     let w = crate::network::system::upwind_weight(dp, ctx.upwind_band(a, b));
+    blended_properties(ctx, a, b, w)
+}
+
+/// The state of `a` (weight `w` = 1) or `b` (`w` = 0), with density and viscosity blended by
+/// `w` between (the smoothing bands of [`crate::network::system::UPWIND_BAND_PA`]).
+pub fn blended_properties(ctx: &Ctx, a: usize, b: usize, w: f64) -> Result<(FluidState, f64), EvalError> {
     let mu_of = |s: &FluidState| {
         ctx.props.viscosity(s.p, s.t).ok_or_else(|| EvalError {
             message: format!("fluid '{}' has no viscosity model", ctx.props.name()),
@@ -154,7 +160,7 @@ pub fn upstream_properties(ctx: &Ctx, a: usize, b: usize, dp: f64) -> Result<(Fl
         return Ok((sb, mu_of(&sb)?));
     }
     // inside the smoothing band: blended density and viscosity (see `Ctx::upwind_band`)
-    let mut up = if dp >= 0.0 { sa } else { sb };
+    let mut up = if w >= 0.5 { sa } else { sb };
     up.rho = w * sa.rho + (1.0 - w) * sb.rho;
     Ok((up, w * mu_of(&sa)? + (1.0 - w) * mu_of(&sb)?))
 }

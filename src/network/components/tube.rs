@@ -7,7 +7,7 @@
 //! with the friction of [`super::stube`] (Churchill) at the upstream properties. The
 //! area-change term AC is zero for a uniform tube. ṁ > 0 flows from `a` to `b`.
 
-use super::stube::{upstream_properties, TubeGeometry};
+use super::stube::{blended_properties, TubeGeometry};
 use crate::network::bdf::EvalError;
 use crate::network::port::Port;
 use crate::network::signal::Source;
@@ -51,7 +51,9 @@ impl Component for Tube {
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let mdot = ctx.own[0];
         let dp = ctx.fluid[self.a].p - ctx.fluid[self.b].p + super::value(self.head_pa, ctx.signals);
-        let (up, mu) = upstream_properties(ctx, self.a, self.b, mdot)?;
+        // upstream by the flow's own direction (its state), smoothed like the enthalpy it carries
+        let w = crate::network::system::upwind_weight(mdot, crate::network::system::UPWIND_BAND_KG_PER_S);
+        let (up, mu) = blended_properties(ctx, self.a, self.b, w)?;
         let g = &self.geometry;
         ctx.own_rate[0] = g.area_m2 / g.length_m * (dp - g.loss(mdot, up.rho, mu));
         ctx.flow(self.a, self.b, mdot);
