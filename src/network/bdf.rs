@@ -1020,7 +1020,6 @@ impl Bdf {
             self.factor_c = c;
             return Ok(());
         }
-        self.jac.static_lu.record_fallback();
         let jac = &self.jac;
         let factor = if let (Some(sym), Some(smat)) = (&jac.symbolic, &jac.symbolic_matrix) {
             let mat = SparseColMatRef::new(smat.as_ref(), &vals);
