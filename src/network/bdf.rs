@@ -434,8 +434,6 @@ pub struct Bdf {
     /// A ceiling on step growth where Newton last failed (s): the error test alone grows h
     /// ninefold into a step Newton cannot converge, and each failure costs a Jacobian.
     newton_ceiling_s: f64,
-    /// Factor the next Newton matrix with pivoting (see [`Bdf::factorize`]).
-    pivoting_next: bool,
     factor: Option<Factor>,
     factor_c: f64,
     gamma: [f64; MAX_ORDER + 2],
@@ -555,7 +553,6 @@ impl Bdf {
             jac_current: false,
             need_jacobian: true,
             newton_ceiling_s: f64::INFINITY,
-            pivoting_next: false,
             factor: None,
             factor_c: f64::NAN,
             gamma,
@@ -639,7 +636,28 @@ impl Bdf {
     ) -> Result<(), StepError> {
         let (had_jacobian, ceiling) = (!self.need_jacobian, self.newton_ceiling_s);
         let h = self.h_abs;
+        // the slope on the left, from the last step's polynomial (Newton's backward form:
+        // h y'(t) = Σ_j ∇^j y / j), not f(y): f holds the stiff modes' share of the Newton
+        // residual, which an order-1 predictor carries a whole step (at a TVC gimbal
+        // reversal stopped on exactly: a first correction of 1.6e3 and eleven halvings).
+        // TVC mission 32,551 -> 31,172 steps; golden run unchanged (5,281 / 5,280)
+        let len = self.n + self.nq;
+        let mut slope = vec![0.0; len];
+        if self.last.is_some() {
+            for j in 1..=self.order {
+                let w = 1.0 / j as f64;
+                slope.iter_mut().zip(&self.d[j]).for_each(|(s, d)| *s += w * d);
+            }
+        }
+        let from_history = self.last.is_some();
         self.restart_with(system, t, y, q, t_bound, Some(h))?;
+        if from_history {
+            let scale = self.h_abs / h;
+            self.d[1][..len]
+                .iter_mut()
+                .zip(&slope)
+                .for_each(|(d, s)| *d = s * scale);
+        }
         self.need_jacobian = !had_jacobian;
         self.newton_ceiling_s = ceiling;
         Ok(())
@@ -722,7 +740,6 @@ impl Bdf {
         self.jac_current = false;
         self.need_jacobian = true;
         self.newton_ceiling_s = f64::INFINITY;
-        self.pivoting_next = false;
         self.last = None;
         self.stats.restarts += 1;
         Ok(())
@@ -1012,10 +1029,12 @@ impl Bdf {
                 }
             }
         }
-        // the fixed pivot order first; a pivoting LU where it fails its pivot test, and for the
-        // one matrix after a Newton failure on a fresh Jacobian with the fixed order (so a
-        // growth the test let through cannot fail a step twice)
-        if !std::mem::take(&mut self.pivoting_next) && self.jac.static_lu.factor(&vals).is_ok() {
+        // the fixed pivot order first; a pivoting LU only where it fails its pivot test.
+        // Refactoring with pivoting after a Newton failure on a fresh Jacobian (in case the
+        // fixed order's growth had failed the step) was measured and dropped: TVC mission
+        // 34,536 steps / 14.7 s with it, 32,551 / 10.2 s without; those failures are the
+        // nonlinearity's, not the factor's
+        if self.jac.static_lu.factor(&vals).is_ok() {
             self.factor = Some(Factor::Static);
             self.factor_c = c;
             return Ok(());
@@ -1241,7 +1260,6 @@ impl Bdf {
                 self.stats.newton_failures += 1;
                 // the Jacobian belongs to this predictor; the next one (a shorter step) may
                 // need its own
-                self.pivoting_next = self.jac_current && matches!(self.factor, Some(Factor::Static));
                 self.jac_current = false;
                 self.newton_ceiling_s = 0.75 * h;
                 let factor = 0.5;
