@@ -121,6 +121,9 @@ pub trait OdeSystem {
     }
     /// `g(t, y)`.
     fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError>;
+    /// Debug output (`LUMPKIT_DEBUG_BDF=steps`, after a Newton failure): what the system knows
+    /// about where `f` bends along the correction `dy` from `y` (none by default).
+    fn debug_bend(&mut self, _t: f64, _y: &[f64], _dy: &[f64]) {}
 }
 
 /// Integrator settings (numerical knobs; every one has a default).
@@ -986,6 +989,7 @@ impl Bdf {
         eprintln!(
             "bdf   remainder along the correction (s, row, max |c(f(y+s dy)-f(y)-s J dy)|/scale): {along:?}"
         );
+        system.debug_bend(t, y, dy);
         let mut v: Vec<(usize, f64, f64)> = (0..n)
             .map(|i| (i, c * (f1[i] - lin[i]) / scale[i], c * (f1[i] - f0[i]) / scale[i]))
             .collect();

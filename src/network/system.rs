@@ -1460,8 +1460,13 @@ impl System {
         acc.ledger.clear();
         acc.ledger.resize(self.n_elements(), [0.0; account::COUNT]);
         // 5. components
-        let mut outputs_by: Vec<Vec<f64>> = vec![Vec::new(); self.components.len()];
         let recording = snapshot.is_some();
+        // per-component outputs only where a snapshot records them
+        let mut outputs_by: Vec<Vec<f64>> = if recording {
+            vec![Vec::new(); self.components.len()]
+        } else {
+            Vec::new()
+        };
         for &k in &self.phase_order {
             let c = &self.components[k];
             let first = self.component_first_state[k];
@@ -2507,6 +2512,69 @@ impl OdeSystem for System {
         df: &mut Vec<(usize, f64)>,
     ) -> Result<(), EvalError> {
         System::column_difference(self, delta, df)
+    }
+    /// The mass flows that bend most along `dy`: each path's departure at `y + dy` from its
+    /// tangent (a central difference at `y` along `dy`), in kg/s; then the worst one along
+    /// the correction with its component's other outputs. Names the path whose law bends
+    /// within Newton's correction (session 21: the TVC accumulator necks, whose 0.04 Pa drop
+    /// the gas spring's curvature over a 50 Pa correction bends by 13 %).
+    fn debug_bend(&mut self, t: f64, y: &[f64], dy: &[f64]) {
+        let outputs_at = |sys: &System, s: f64| -> Option<Vec<f64>> {
+            let ys: Vec<f64> = y.iter().zip(dy).map(|(a, b)| a + s * b).collect();
+            let mut f = vec![0.0; ys.len()];
+            let mut snap = Snapshot::default();
+            sys.evaluate(t, &ys, &mut f, None, Some(&mut snap)).ok()?;
+            Some(snap.outputs)
+        };
+        let (Some(o0), Some(o1), Some(op), Some(om)) = (
+            outputs_at(self, 0.0),
+            outputs_at(self, 1.0),
+            outputs_at(self, 1e-2),
+            outputs_at(self, -1e-2),
+        ) else {
+            return;
+        };
+        let mut names = Vec::new();
+        for comp in &self.components {
+            for o in comp.outputs() {
+                names.push(format!("{}.{o}", comp.name()));
+            }
+        }
+        let mut v: Vec<(String, f64, f64, f64)> = (0..o0.len().min(names.len()))
+            .filter_map(|i| {
+                let tangent = (op[i] - om[i]) / 2e-2;
+                let change = o1[i] - o0[i];
+                let bend = change - tangent;
+                names[i]
+                    .contains("mass_flow_kg_per_s")
+                    .then(|| (names[i].clone(), o0[i], change, bend))
+            })
+            .collect();
+        // the largest bends (kg/s)
+        v.sort_by(|a, b| b.3.abs().total_cmp(&a.3.abs()));
+        v.truncate(6);
+        eprintln!(
+            "bdf   outputs bending along the correction (name, at y, change, bend = change − tangent): {v:?}"
+        );
+        if let Some((worst, ..)) = v.first() {
+            if let Some(i) = names.iter().position(|n| n == worst) {
+                let along: Vec<(f64, f64)> = [-1e-2, 1e-2, 0.1, 0.3, 0.6, 1.0]
+                    .iter()
+                    .filter_map(|&s| outputs_at(self, s).map(|o| (s, o[i] - o0[i])))
+                    .collect();
+                eprintln!("bdf   {worst} along the correction (s, change): {along:?}");
+                let comp = format!("{}.", worst.rsplit_once('.').map(|x| x.0).unwrap_or(""));
+                for (k, n) in names.iter().enumerate() {
+                    if n.starts_with(&comp) && k != i {
+                        let along: Vec<(f64, f64, f64)> = [0.0, 0.01, 0.5, 1.0]
+                            .iter()
+                            .filter_map(|&s| outputs_at(self, s).map(|o| (s, o[k], o[k] - o0[k])))
+                            .collect();
+                        eprintln!("bdf   {n} along the correction (s, value, change): {along:?}");
+                    }
+                }
+            }
+        }
     }
     fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError> {
         let mut f = std::mem::take(&mut self.quad_scratch);
