@@ -645,16 +645,16 @@ impl Bdf {
         // reversal stopped on exactly: a first correction of 1.6e3 and eleven halvings).
         // TVC mission 32,551 -> 31,172 steps; golden run unchanged (5,281 / 5,280)
         let len = self.n + self.nq;
-        let mut slope = vec![0.0; len];
-        if self.last.is_some() {
+        let slope = self.last.is_some().then(|| {
+            let mut slope = vec![0.0; len];
             for j in 1..=self.order {
                 let w = 1.0 / j as f64;
                 slope.iter_mut().zip(&self.d[j]).for_each(|(s, d)| *s += w * d);
             }
-        }
-        let from_history = self.last.is_some();
+            slope
+        });
         self.restart_with(system, t, y, q, t_bound, Some(h))?;
-        if from_history {
+        if let Some(slope) = slope {
             let scale = self.h_abs / h;
             self.d[1][..len]
                 .iter_mut()

@@ -188,11 +188,7 @@ pub fn columns(sys: &System) -> Vec<String> {
     for s in &sys.signals {
         c.push(format!("{}.value", s.name));
     }
-    for comp in &sys.components {
-        for o in comp.outputs() {
-            c.push(format!("{}.{o}", comp.name()));
-        }
-    }
+    c.extend(sys.output_names());
     for q in [
         "ledger.stored_energy_change_j",
         "ledger.external_energy_in_j",

@@ -1424,6 +1424,18 @@ impl System {
         ))
     }
 
+    /// The names of the component outputs, `component.output`, in the order of
+    /// [`Snapshot::outputs`].
+    pub fn output_names(&self) -> Vec<String> {
+        let mut names = Vec::new();
+        for comp in &self.components {
+            for o in comp.outputs() {
+                names.push(format!("{}.{o}", comp.name()));
+            }
+        }
+        names
+    }
+
     /// Evaluate everything at (t, y). `f` receives the derivatives (residuals for algebraic
     /// unknowns); `outputs` (if given) the component outputs.
     pub fn evaluate(
@@ -2519,61 +2531,47 @@ impl OdeSystem for System {
     /// within Newton's correction (session 21: the TVC accumulator necks, whose 0.04 Pa drop
     /// the gas spring's curvature over a 50 Pa correction bends by 13 %).
     fn debug_bend(&mut self, t: f64, y: &[f64], dy: &[f64]) {
-        let outputs_at = |sys: &System, s: f64| -> Option<Vec<f64>> {
+        // every evaluation once: the outputs at y + s dy for each s below
+        const S: [f64; 8] = [-1e-2, 0.0, 1e-2, 0.1, 0.3, 0.5, 0.6, 1.0];
+        let mut at = Vec::with_capacity(S.len());
+        for s in S {
             let ys: Vec<f64> = y.iter().zip(dy).map(|(a, b)| a + s * b).collect();
             let mut f = vec![0.0; ys.len()];
             let mut snap = Snapshot::default();
-            sys.evaluate(t, &ys, &mut f, None, Some(&mut snap)).ok()?;
-            Some(snap.outputs)
-        };
-        let (Some(o0), Some(o1), Some(op), Some(om)) = (
-            outputs_at(self, 0.0),
-            outputs_at(self, 1.0),
-            outputs_at(self, 1e-2),
-            outputs_at(self, -1e-2),
-        ) else {
-            return;
-        };
-        let mut names = Vec::new();
-        for comp in &self.components {
-            for o in comp.outputs() {
-                names.push(format!("{}.{o}", comp.name()));
+            if self.evaluate(t, &ys, &mut f, None, Some(&mut snap)).is_err() {
+                return;
             }
+            at.push(snap.outputs);
         }
-        let mut v: Vec<(String, f64, f64, f64)> = (0..o0.len().min(names.len()))
-            .filter_map(|i| {
+        let (om, o0, op, o1) = (&at[0], &at[1], &at[2], &at[S.len() - 1]);
+        let names = self.output_names();
+        let mut v: Vec<(usize, f64, f64, f64)> = (0..o0.len().min(names.len()))
+            .filter(|&i| names[i].contains("mass_flow_kg_per_s"))
+            .map(|i| {
                 let tangent = (op[i] - om[i]) / 2e-2;
                 let change = o1[i] - o0[i];
-                let bend = change - tangent;
-                names[i]
-                    .contains("mass_flow_kg_per_s")
-                    .then(|| (names[i].clone(), o0[i], change, bend))
+                (i, o0[i], change, change - tangent)
             })
             .collect();
         // the largest bends (kg/s)
         v.sort_by(|a, b| b.3.abs().total_cmp(&a.3.abs()));
         v.truncate(6);
+        let listed: Vec<(&str, f64, f64, f64)> = v
+            .iter()
+            .map(|&(i, a, b, c)| (names[i].as_str(), a, b, c))
+            .collect();
         eprintln!(
-            "bdf   outputs bending along the correction (name, at y, change, bend = change − tangent): {v:?}"
+            "bdf   outputs bending along the correction (name, at y, change, bend = change − tangent): {listed:?}"
         );
-        if let Some((worst, ..)) = v.first() {
-            if let Some(i) = names.iter().position(|n| n == worst) {
-                let along: Vec<(f64, f64)> = [-1e-2, 1e-2, 0.1, 0.3, 0.6, 1.0]
-                    .iter()
-                    .filter_map(|&s| outputs_at(self, s).map(|o| (s, o[i] - o0[i])))
-                    .collect();
-                eprintln!("bdf   {worst} along the correction (s, change): {along:?}");
-                let comp = format!("{}.", worst.rsplit_once('.').map(|x| x.0).unwrap_or(""));
-                for (k, n) in names.iter().enumerate() {
-                    if n.starts_with(&comp) && k != i {
-                        let along: Vec<(f64, f64, f64)> = [0.0, 0.01, 0.5, 1.0]
-                            .iter()
-                            .filter_map(|&s| outputs_at(self, s).map(|o| (s, o[k], o[k] - o0[k])))
-                            .collect();
-                        eprintln!("bdf   {n} along the correction (s, value, change): {along:?}");
-                    }
-                }
-            }
+        let Some(&(worst, ..)) = v.first() else {
+            return;
+        };
+        // the worst path's outputs along the correction
+        let comp = format!("{}.", names[worst].rsplit_once('.').map_or("", |x| x.0));
+        for (k, n) in names.iter().enumerate().filter(|(_, n)| n.starts_with(&comp)) {
+            let along: Vec<(f64, f64, f64)> =
+                S.iter().zip(&at).map(|(&s, o)| (s, o[k], o[k] - o0[k])).collect();
+            eprintln!("bdf   {n} along the correction (s, value, change): {along:?}");
         }
     }
     fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError> {
