@@ -242,7 +242,9 @@ impl Fluid {
 
     /// Dynamic viscosity (Pa s) at `t_k` and atmospheric pressure, if the table has it.
     pub fn viscosity(&self, t_k: f64) -> Option<f64> {
-        let walther = |a: f64, b: f64| 10f64.powf(10f64.powf(a - b * t_k.log10())) - 0.7;
+        // 10^(10^x) as exp(ln 10 · exp(ln 10 · x)): two exponentials instead of two powers
+        let ten_ten = |x: f64| (std::f64::consts::LN_10 * (std::f64::consts::LN_10 * x).exp()).exp();
+        let walther = |a: f64, b: f64| ten_ten(a - b * t_k.log10()) - 0.7;
         let nu_cst = match self.viscosity.as_ref()? {
             Viscosity::Roelands {
                 mu0_pa_s,
@@ -268,7 +270,7 @@ impl Fluid {
                 let xt = t_k.log10();
                 let k = (0..n - 1).find(|&k| xt <= x[k + 1]).unwrap_or(n - 2);
                 let f = (xt - x[k]) / (x[k + 1] - x[k]);
-                10f64.powf(10f64.powf(w[k] + f * (w[k + 1] - w[k]))) - 0.7
+                ten_ten(w[k] + f * (w[k + 1] - w[k])) - 0.7
             }
         };
         Some(nu_cst * 1e-6 * self.density(t_k))

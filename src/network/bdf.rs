@@ -33,7 +33,16 @@ use faer::Mat;
 const NEWTON_FLOOR: f64 = 0.05;
 /// Highest BDF order.
 pub const MAX_ORDER: usize = 5;
-const NEWTON_MAX_ITER: usize = 4;
+/// Newton iterations per attempt. The rate test stops a diverging or slowly contracting
+/// iteration long before this (it predicts the correction after the remaining iterations), so
+/// the limit only decides how long a steadily contracting one may go on before the step is
+/// given up and h halved; 4 gave up on rates of 0.5-0.7 that the TVC's stagnant return lines
+/// and compensated pumps produce (session 22). Measured with `perf stat -e instructions`, 4 ->
+/// 8: TVC nominal mission 80.9 -> 75.3 G (31,172 -> 27,770 steps), bench_network 181.5 ->
+/// 167.2 G, bench_excavator 108.5 -> 106.9 G.
+const NEWTON_MAX_ITER: usize = 8;
+/// The iteration count the step-size safety factor is scaled by (see `step_with`).
+const SAFETY_ITER: usize = 4;
 const MIN_FACTOR: f64 = 0.2;
 const MAX_FACTOR: f64 = 10.0;
 /// Largest relative change of `c = h/α` a factorization of `M − cJ` is reused for.
@@ -952,6 +961,81 @@ impl Bdf {
         worst
     }
 
+    /// Debug output after a Newton failure: how far the Jacobian in use is from the truth along
+    /// the last correction `dy`, at the predictor (where its columns were taken) and at the
+    /// iterate (central differences of f along `dy`), and the entries that change most between
+    /// the two points, weighted by the correction. Session 22 found with it that the TVC's
+    /// stagnant return lines carry 400 times their converged flow at the predictor (a Pa of
+    /// extrapolated pressure across a mPa drop), so that the columns proportional to the flow
+    /// (its viscosity and density against the temperature) are 400 times too large there.
+    #[allow(clippy::too_many_arguments)]
+    fn debug_jacobian_change(
+        &mut self,
+        system: &mut dyn OdeSystem,
+        t: f64,
+        y_pred: &[f64],
+        y: &[f64],
+        dy: &[f64],
+        scale: &[f64],
+        c: f64,
+    ) {
+        let n = self.n;
+        let jdy = self.jac.times(dy);
+        let mut out = Vec::new();
+        for (label, p) in [("predictor", y_pred), ("iterate", y)] {
+            let eps = 1e-2;
+            let yp: Vec<f64> = p.iter().zip(dy).map(|(a, b)| a + eps * b).collect();
+            let ym: Vec<f64> = p.iter().zip(dy).map(|(a, b)| a - eps * b).collect();
+            let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+            if system.rhs(t, &yp, &mut fp).is_err() || system.rhs(t, &ym, &mut fm).is_err() {
+                continue;
+            }
+            let (row, worst, size) = (0..n)
+                .map(|i| {
+                    let dd = (fp[i] - fm[i]) / (2.0 * eps);
+                    (i, (c * (dd - jdy[i]) / scale[i]).abs(), (c * dd / scale[i]).abs())
+                })
+                .fold((0, 0.0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+            out.push((label, row, worst, size));
+        }
+        eprintln!(
+            "bdf   Jacobian error along the correction (at, row, |c(f'dy - J dy)|/scale, |c f'dy|/scale): {out:?}"
+        );
+        // the Jacobian at the iterate, compared entry by entry (then the integrator's own is
+        // put back, with its counters: this is a diagnosis, not work)
+        let saved = (
+            self.jac.values.clone(),
+            self.jac.basis.clone(),
+            self.jac_current,
+            self.factor.take(),
+            self.stats,
+        );
+        let mut dz = dy.to_vec();
+        self.jac.to_coordinates(&mut dz);
+        if self.evaluate_jacobian(system, t, y).is_ok() {
+            let mut v = Vec::new();
+            for j in 0..n {
+                for k in self.jac.col_ptr[j]..self.jac.col_ptr[j + 1] {
+                    let r = self.jac.rows[k];
+                    let w = (c * (self.jac.values[k] - saved.0[k]) * dz[j] / scale[r]).abs();
+                    v.push((w, r, j, saved.0[k], self.jac.values[k]));
+                }
+            }
+            v.sort_by(|a, b| b.0.total_cmp(&a.0));
+            v.truncate(8);
+            eprintln!(
+                "bdf   Jacobian entries changing most, predictor -> iterate (|c dJ dz|/scale, row, column, at predictor, at iterate): {v:?}"
+            );
+        }
+        (
+            self.jac.values,
+            self.jac.basis,
+            self.jac_current,
+            self.factor,
+            self.stats,
+        ) = saved;
+    }
+
     /// Debug output: how far `f(y + dy)` is from its linearisation `f(y) + J dy`, row by row,
     /// in units of the Newton residual's scale (`c |Δf_i| / scale_i`).
     fn debug_linearity(
@@ -1258,6 +1342,7 @@ impl Bdf {
                     eprintln!(
                         "bdf newton failure t={t_new:.6e} h={h:.3e} k={order} after {n_iter} iterations, largest last correction: unknown {imax} ({emax:.3e})"
                     );
+                    self.debug_jacobian_change(system, t_new, &y_pred[..n], y, rhs, scale, c);
                     self.debug_linearity(system, t_new, y, rhs, scale, c);
                 }
                 self.stats.rejected_steps += 1;
@@ -1278,7 +1363,9 @@ impl Bdf {
                 }
                 continue;
             }
-            let safety = 0.9 * (2 * NEWTON_MAX_ITER + 1) as f64 / (2 * NEWTON_MAX_ITER + n_iter) as f64;
+            // the step-size safety of scipy's BDF, `0.9 (2 m + 1)/(2 m + iterations)` with m = 4
+            // (the iteration limit it was tuned with, kept when the limit rose to 8)
+            let safety = 0.9 * (2 * SAFETY_ITER + 1) as f64 / (2 * SAFETY_ITER + n_iter) as f64;
             system.error_scale(y, rtol, scale);
             let ec = self.error_const[order];
             let error_norm = ec * change_norm(system, y, dsum, scale, &mut self.norm_scratch);

@@ -263,7 +263,12 @@ impl Fluid for LinearLiquid {
             Some((z, pr)) => {
                 let mu_r = 6.31e-5;
                 let pg = (p - self.p0).max(0.0);
-                mu_r * ((mu / mu_r).ln() * (1.0 + pg / pr).powf(z)).exp()
+                if pg == 0.0 {
+                    // (1 + 0)^z = 1: μ itself
+                    mu
+                } else {
+                    mu_r * ((mu / mu_r).ln() * (1.0 + pg / pr).powf(z)).exp()
+                }
             }
             None => mu,
         })

@@ -38,7 +38,9 @@ pub fn air_properties(t: f64) -> (f64, f64, f64, f64) {
         return (l(&K), l(&NU), l(&ALPHA), l(&PR));
     }
     let rho = 101325.0 / (287.05 * t);
-    let mu = 1.716e-5 * (t / 273.15).powf(1.5) * 383.55 / (t + 110.4);
+    // Sutherland, (T/273.15)^1.5 as r √r
+    let r = t / 273.15;
+    let mu = 1.716e-5 * r * r.sqrt() * 383.55 / (t + 110.4);
     let k = 0.0263 * (t / 300.0).powf(0.87);
     let cp = 1007.0;
     (k, mu / rho, k / (rho * cp), mu * cp / k)
@@ -96,7 +98,7 @@ pub fn free_convection_h(surface: Surface, t_s: f64, t_inf: f64) -> f64 {
             // hot side up (or cold side down) rises freely; the other way is the weak branch
             if hot_side_up == (t_s > t_inf) {
                 if ra <= 1e7 {
-                    0.54 * ra.powf(0.25)
+                    0.54 * ra.sqrt().sqrt()
                 } else {
                     0.15 * ra.powf(1.0 / 3.0)
                 }

@@ -70,7 +70,7 @@ impl Component for Cooler {
         let cap = mdot * st.cp;
         // smooth min of the two conductances (harmonic-like blend keeps the cap exact in the limit)
         let kk = if k > 0.0 && cap > 0.0 {
-            k * cap / (k.powi(4) + cap.powi(4)).powf(0.25)
+            k * cap / (k.powi(4) + cap.powi(4)).sqrt().sqrt()
         } else {
             0.0
         };

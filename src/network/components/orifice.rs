@@ -11,7 +11,7 @@ use crate::network::system::{Component, Ctx};
 
 /// Regularised orifice law: mass flow (kg/s) for `cda` (m²), density, Δp (Pa), Δp_t (Pa).
 pub fn orifice_flow(cda: f64, rho: f64, dp: f64, dp_t: f64) -> f64 {
-    cda * (2.0 * rho).sqrt() * dp / (dp * dp + dp_t * dp_t).powf(0.25)
+    cda * (2.0 * rho).sqrt() * dp / (dp * dp + dp_t * dp_t).sqrt().sqrt()
 }
 
 /// An orifice.

@@ -42,7 +42,7 @@ fn churchill_terms(re: f64, eps_d: f64) -> (f64, f64) {
     let b = (37530.0 / re).powi(16);
     let lam = (8.0 / re).powi(12);
     let ab = a + b;
-    let ab15 = ab.powf(-1.5);
+    let ab15 = 1.0 / (ab * ab.sqrt());
     let x = lam + ab15;
     let f = 8.0 * x.powf(1.0 / 12.0);
     // Re dX/dRe, with Re da/dRe = 16 a (Re dL/dRe)/L, Re dL/dRe = 0.9 (7/Re)^0.9 / Y and
