@@ -38,10 +38,15 @@ pub const MAX_ORDER: usize = 5;
 /// the limit only decides how long a steadily contracting one may go on before the step is
 /// given up and h halved; 4 gave up on rates of 0.5-0.7 that the TVC's stagnant return lines
 /// and compensated pumps produce (session 22). Measured with `perf stat -e instructions`, 4 ->
-/// 8: TVC nominal mission 80.9 -> 75.3 G (31,172 -> 27,770 steps), bench_network 181.5 ->
-/// 167.2 G, bench_excavator 108.5 -> 106.9 G.
+/// 8 (with the cheaper viscosity and roots of the same commit): TVC nominal mission 80.9 ->
+/// 75.1 G (31,172 -> 29,066 steps), TVC golden 13.9 -> 12.3 G, bench_network 181.5 -> 172.6
+/// G, bench_excavator 108.5 -> 108.4 G; 6 gave 79.7 G on the mission and 104.5 G on the
+/// excavator, 12 no gain over 8 on the golden run.
 const NEWTON_MAX_ITER: usize = 8;
-/// The iteration count the step-size safety factor is scaled by (see `step_with`).
+/// The iteration count the step-size safety factor is scaled by (see `step_with`): scaled by
+/// the new limit instead, it grew from 0.81 to 0.85 at two iterations, and the abs-kink and
+/// sine-stop tests of `tests/circuit_features.rs` missed their bounds (2.0e-4 K against
+/// 5.2e-5 K).
 const SAFETY_ITER: usize = 4;
 const MIN_FACTOR: f64 = 0.2;
 const MAX_FACTOR: f64 = 10.0;
