@@ -81,9 +81,8 @@ pub enum SignalKind {
         interpolation: Interpolation,
         /// Repeat with this period (s).
         period_s: Option<f64>,
-        /// The interval of the last lookup (a 100 Hz trace is read at nearby times over and
-        /// over: the next lookup tries it and its successor before a binary search).
-        hint: std::cell::Cell<usize>,
+        /// The last lookup's interval and PCHIP slopes ([`TableHint`]).
+        hint: TableHint,
     },
     /// Sine wave.
     Sine {
@@ -748,31 +747,57 @@ impl Signal {
     }
 }
 
-/// PCHIP on interval i (time[i] ≤ t < time[i+1]): value and slope.
-fn pchip(time: &[f64], values: &[f64], i: usize, t: f64) -> (f64, f64) {
+/// The interval of a table's last lookup, and the PCHIP node slopes of the interval they were
+/// last taken on (a 100 Hz trace is read at nearby times over and over: the next lookup tries
+/// the interval and its successor before a binary search, and reuses the slopes).
+#[derive(Debug, Clone)]
+pub struct TableHint {
+    interval: std::cell::Cell<usize>,
+    slopes: std::cell::Cell<(usize, f64, f64)>,
+}
+
+/// A cache: two tables are equal whatever their last lookups were.
+impl PartialEq for TableHint {
+    fn eq(&self, _other: &Self) -> bool {
+        true
+    }
+}
+
+impl Default for TableHint {
+    fn default() -> Self {
+        Self {
+            interval: std::cell::Cell::new(0),
+            slopes: std::cell::Cell::new((usize::MAX, 0.0, 0.0)),
+        }
+    }
+}
+
+/// PCHIP slope at node k: the Fritsch–Butland weighted harmonic mean of the neighbouring
+/// secants; 0 at a local extremum; one-sided (the secant) at the ends.
+fn pchip_node_slope(time: &[f64], values: &[f64], k: usize) -> f64 {
     let n = time.len();
     let secant = |k: usize| (values[k + 1] - values[k]) / (time[k + 1] - time[k]);
-    // Fritsch–Butland weighted harmonic mean of the neighbouring secants; 0 at a local extremum;
-    // one-sided (the secant) at the ends
-    let node_slope = |k: usize| -> f64 {
-        if k == 0 {
-            return secant(0);
-        }
-        if k == n - 1 {
-            return secant(n - 2);
-        }
-        let (d0, d1) = (secant(k - 1), secant(k));
-        if d0 * d1 <= 0.0 {
-            return 0.0;
-        }
-        let (h0, h1) = (time[k] - time[k - 1], time[k + 1] - time[k]);
-        let (w1, w2) = (2.0 * h1 + h0, h1 + 2.0 * h0);
-        (w1 + w2) / (w1 / d0 + w2 / d1)
-    };
+    if k == 0 {
+        return secant(0);
+    }
+    if k == n - 1 {
+        return secant(n - 2);
+    }
+    let (d0, d1) = (secant(k - 1), secant(k));
+    if d0 * d1 <= 0.0 {
+        return 0.0;
+    }
+    let (h0, h1) = (time[k] - time[k - 1], time[k + 1] - time[k]);
+    let (w1, w2) = (2.0 * h1 + h0, h1 + 2.0 * h0);
+    (w1 + w2) / (w1 / d0 + w2 / d1)
+}
+
+/// PCHIP on interval i (time[i] ≤ t < time[i+1]) with node slopes `s0`, `s1`: value and slope.
+fn pchip(time: &[f64], values: &[f64], i: usize, t: f64, s0: f64, s1: f64) -> (f64, f64) {
     let h = time[i + 1] - time[i];
     let u = (t - time[i]) / h;
     let (y0, y1) = (values[i], values[i + 1]);
-    let (m0, m1) = (node_slope(i) * h, node_slope(i + 1) * h);
+    let (m0, m1) = (s0 * h, s1 * h);
     let (u2, u3) = (u * u, u * u * u);
     let v = (2.0 * u3 - 3.0 * u2 + 1.0) * y0
         + (u3 - 2.0 * u2 + u) * m0
@@ -810,7 +835,7 @@ pub fn table_value(
     period: Option<f64>,
     t: f64,
 ) -> (f64, f64) {
-    table_value_hinted(time, values, interp, period, t, &std::cell::Cell::new(0))
+    table_value_hinted(time, values, interp, period, t, &TableHint::default())
 }
 
 /// [`table_value`] starting from the interval `hint` of an earlier lookup (updated).
@@ -820,7 +845,7 @@ pub fn table_value_hinted(
     interp: Interpolation,
     period: Option<f64>,
     t: f64,
-    hint: &std::cell::Cell<usize>,
+    hint: &TableHint,
 ) -> (f64, f64) {
     let n = time.len();
     if n == 0 {
@@ -839,7 +864,7 @@ pub fn table_value_hinted(
         return (values[n - 1], 0.0);
     }
     // last index with time[i] <= t: the hinted interval or its successor, else a binary search
-    let h = hint.get();
+    let h = hint.interval.get();
     let i = if h + 1 < n && time[h] <= t && t < time[h + 1] {
         h
     } else if h + 2 < n && time[h + 1] <= t && t < time[h + 2] {
@@ -850,13 +875,27 @@ pub fn table_value_hinted(
             Err(i) => i - 1,
         }
     };
-    hint.set(i);
+    hint.interval.set(i);
     if i + 1 >= n {
         return (values[n - 1], 0.0);
     }
     match interp {
         Interpolation::Step => (values[i], 0.0),
-        Interpolation::Cubic => pchip(time, values, i, t),
+        Interpolation::Cubic => {
+            // the interval's node slopes, kept while lookups stay in it
+            let (m0, m1) = match hint.slopes.get() {
+                (k, m0, m1) if k == i => (m0, m1),
+                _ => {
+                    let m = (
+                        pchip_node_slope(time, values, i),
+                        pchip_node_slope(time, values, i + 1),
+                    );
+                    hint.slopes.set((i, m.0, m.1));
+                    m
+                }
+            };
+            pchip(time, values, i, t, m0, m1)
+        }
         Interpolation::Linear => {
             let s = (values[i + 1] - values[i]) / (time[i + 1] - time[i]);
             (values[i] + s * (t - time[i]), s)
