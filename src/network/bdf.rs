@@ -969,10 +969,13 @@ impl Bdf {
     /// Debug output after a Newton failure: how far the Jacobian in use is from the truth along
     /// the last correction `dy`, at the predictor (where its columns were taken) and at the
     /// iterate (central differences of f along `dy`), and the entries that change most between
-    /// the two points, weighted by the correction. Session 22 found with it that the TVC's
-    /// stagnant return lines carry 400 times their converged flow at the predictor (a Pa of
-    /// extrapolated pressure across a mPa drop), so that the columns proportional to the flow
-    /// (its viscosity and density against the temperature) are 400 times too large there.
+    /// the two points, weighted by the correction (taken into the predictor's basis; a fluid
+    /// block's columns at the iterate lie along the iterate's own (dp, dT) basis, which differs
+    /// from it by the change of the EOS derivatives over one correction). Session 22 found
+    /// with it that the TVC's stagnant return lines carry 400 times their converged flow at the
+    /// predictor (a Pa of extrapolated pressure across a mPa drop), so that the columns
+    /// proportional to the flow (its viscosity and density against the temperature) are 400
+    /// times too large there.
     #[allow(clippy::too_many_arguments)]
     fn debug_jacobian_change(
         &mut self,
