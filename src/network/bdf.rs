@@ -14,6 +14,15 @@
 //! groups from the system's sparsity pattern) that is re-evaluated only when Newton stalls; the
 //! local error is `C_k d`. Order and step follow the usual `k − 1, k, k + 1` comparison.
 //!
+//! Within one Newton attempt the iteration matrix gets Broyden's secant update along every
+//! correction so far (`Bdf::broyden_correction`): the Jacobian is taken at the predictor, and
+//! where a flow law bends inside one correction (a compensated pump's stroke, a tube near its
+//! laminar-turbulent transition) the plain iteration stalls at rates of 0.5-1 although the
+//! Jacobian was right where it was taken. Measured with `perf stat -e instructions`: TVC
+//! golden 12.3 -> 11.6 G (4,635 -> 4,338 steps), bench_excavator 104.7 -> 97.4 G, TVC mission
+//! with the tubes' flows as unknowns 42.7 -> 40.7 G; bench_network 172.4 -> 181.8 G before the
+//! tubes' flows were unknowns (its Newton rarely fails). `LUMPKIT_BROYDEN=0` turns it off.
+//!
 //! Because the update of every component is the same linear combination of its history and
 //! `c f`, any linear invariant of `f` (a conserved total mass or energy, whose rate is the sum of
 //! quadratures) is kept to round-off by the discrete solution, whatever the tolerance: that is
@@ -83,6 +92,12 @@ pub trait OdeSystem {
     fn n_quadrature(&self) -> usize;
     /// `m_i` of the diagonal mass matrix: 1 for a differential, 0 for an algebraic unknown.
     fn mass(&self) -> &[f64];
+    /// Unknowns left out of the local error test and of Newton's convergence test (algebraic
+    /// unknowns that follow others, such as a quasi-steady tube's flow; default none). The
+    /// finite-difference steps still use their error scales.
+    fn error_test_excluded(&self) -> &[usize] {
+        &[]
+    }
     /// Sparsity of `∂f/∂y`, column by column: `pattern[j]` lists the rows that depend on `y_j`
     /// (the diagonal is always included by the integrator).
     fn pattern(&self) -> &[Vec<usize>];
@@ -466,6 +481,47 @@ pub struct Bdf {
     g: Vec<f64>,
     scale: Vec<f64>,
     norm_scratch: Vec<f64>,
+    /// Broyden memory of the current Newton attempt: the corrections, their scaled error
+    /// coordinates, and the squares of their norms.
+    broyden: Broyden,
+}
+
+/// The steps of a Newton attempt for Broyden's update of the iteration matrix (see
+/// `Bdf::broyden_correction`).
+#[derive(Default)]
+struct Broyden {
+    s: Vec<Vec<f64>>,
+    w: Vec<Vec<f64>>,
+    norm2: Vec<f64>,
+    len: usize,
+    off: bool,
+    z_w: Vec<f64>,
+}
+
+impl Broyden {
+    fn reset(&mut self) {
+        self.len = 0;
+        self.off = false;
+    }
+}
+
+/// Smallest `1 − ⟨s_k, z⟩/|s_k|²` Broyden's update divides by: below it the last correction
+/// left the residual along itself about unchanged, and the secant it implies is not trusted.
+/// 0.5 instead: TVC golden 4,448 steps against 4,338; 0.05 the same as 0.2.
+const BROYDEN_MIN_DENOMINATOR: f64 = 0.2;
+
+/// `LUMPKIT_BROYDEN=0` turns Broyden's update of the Newton iteration off (the plain
+/// simplified Newton iteration, for comparison).
+fn broyden_on() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var("LUMPKIT_BROYDEN").map(|v| v != "0").unwrap_or(true))
+}
+/// An infinite scale for the unknowns the error and convergence tests leave out
+/// ([`OdeSystem::error_test_excluded`]): [`rms`] then neither measures nor counts them.
+fn exclude_from_tests(system: &dyn OdeSystem, scale: &mut [f64]) {
+    for &j in system.error_test_excluded() {
+        scale[j] = f64::INFINITY;
+    }
 }
 
 /// The weighted RMS norm of a change `dy` at `y`, measured in the system's error coordinates.
@@ -476,11 +532,20 @@ fn change_norm(system: &dyn OdeSystem, y: &[f64], dy: &[f64], scale: &[f64], scr
     rms(scratch, scale)
 }
 
+/// Root mean square of `x/scale` over the unknowns with a finite scale (an infinite one marks
+/// an unknown the tests leave out).
 fn rms(x: &[f64], scale: &[f64]) -> f64 {
-    if x.is_empty() {
+    let (mut sum, mut count) = (0.0, 0usize);
+    for (a, s) in x.iter().zip(scale) {
+        if s.is_finite() {
+            sum += (a / s) * (a / s);
+            count += 1;
+        }
+    }
+    if count == 0 {
         return 0.0;
     }
-    (x.iter().zip(scale).map(|(a, s)| (a / s) * (a / s)).sum::<f64>() / x.len() as f64).sqrt()
+    (sum / count as f64).sqrt()
 }
 
 /// Rescale the first `order + 1` rows of `d` for a step ratio `factor` (Shampine & Reichelt).
@@ -590,6 +655,7 @@ impl Bdf {
             g: vec![0.0; nq],
             scale: vec![0.0; n],
             norm_scratch: Vec::with_capacity(n),
+            broyden: Broyden::default(),
         };
         bdf.restart(system, t0, y0, q0, t_bound)?;
         Ok(bdf)
@@ -1172,6 +1238,55 @@ impl Bdf {
         self.jac.to_unknowns(rhs);
     }
 
+    /// Broyden's ("good") update of the simplified Newton iteration: `z = (M − cJ)⁻¹ r` becomes
+    /// the correction of the matrix updated by the secant condition along every earlier
+    /// correction of this attempt, `B_{k+1} = B_k + F_{k+1} s_kᵀW/(s_kᵀ W s_k)`, applied in the
+    /// product form that needs only the stored corrections (Kelley 1995, Algorithm brsol), with
+    /// W the error weights. Stores the new correction.
+    fn broyden_correction(&mut self, system: &dyn OdeSystem, y_at: &[f64], z: &mut [f64], scale: &[f64]) {
+        let n = self.n;
+        let b = &mut self.broyden;
+        if b.off {
+            return;
+        }
+        b.z_w.clear();
+        b.z_w.extend_from_slice(z);
+        system.error_coordinates(y_at, &mut b.z_w);
+        b.z_w.iter_mut().zip(scale).for_each(|(x, s)| *x /= s);
+        let dot = |a: &[f64], c: &[f64]| a.iter().zip(c).map(|(x, y)| x * y).sum::<f64>();
+        let k = b.len;
+        for j in 0..k.saturating_sub(1) {
+            let f = dot(&b.w[j], &b.z_w) / b.norm2[j];
+            let (s1, w1) = (&b.s[j + 1], &b.w[j + 1]);
+            z.iter_mut().zip(s1).for_each(|(x, s)| *x += f * s);
+            b.z_w.iter_mut().zip(w1).for_each(|(x, w)| *x += f * w);
+        }
+        if k > 0 {
+            let denom = 1.0 - dot(&b.w[k - 1], &b.z_w) / b.norm2[k - 1];
+            if denom < BROYDEN_MIN_DENOMINATOR {
+                // the last correction did not move the residual along itself: no secant to
+                // trust; the plain correction goes on and the rate test judges it
+                b.off = true;
+                return;
+            }
+            z.iter_mut().for_each(|x| *x /= denom);
+            b.z_w.iter_mut().for_each(|x| *x /= denom);
+        }
+        if b.s.len() <= k {
+            b.s.push(vec![0.0; n]);
+            b.w.push(vec![0.0; n]);
+            b.norm2.push(0.0);
+        }
+        b.s[k].copy_from_slice(z);
+        b.w[k].copy_from_slice(&b.z_w);
+        b.norm2[k] = dot(&b.z_w, &b.z_w);
+        if b.norm2[k] > 0.0 {
+            b.len = k + 1;
+        } else {
+            b.off = true;
+        }
+    }
+
     /// Take one step, never past `t_stop`. Returns the new time.
     pub fn step(&mut self, system: &mut dyn OdeSystem, t_stop: f64) -> Result<f64, StepError> {
         let rtol = self.settings.rtol;
@@ -1236,6 +1351,7 @@ impl Bdf {
                 psi[c] = (1..=order).map(|i| self.gamma[i] * self.d[i][c]).sum::<f64>() / self.alpha[order];
             }
             system.error_scale(&y_pred[..n], rtol, scale);
+            exclude_from_tests(system, scale);
             let c = h / self.alpha[order];
             // Simplified Newton.
             let mut converged = false;
@@ -1266,6 +1382,7 @@ impl Bdf {
                 }
                 y.copy_from_slice(&y_pred[..n]);
                 dsum.iter_mut().for_each(|x| *x = 0.0);
+                self.broyden.reset();
                 let mut dy_norm_old: Option<f64> = None;
                 converged = false;
                 for k in 0..NEWTON_MAX_ITER {
@@ -1285,6 +1402,9 @@ impl Bdf {
                         rhs[i] = c * self.f[i] - mass[i] * (psi[i] + dsum[i]);
                     }
                     self.solve(rhs);
+                    if broyden_on() {
+                        self.broyden_correction(system, &y_pred[..n], rhs, scale);
+                    }
                     let dy_norm = change_norm(system, y, rhs, scale, &mut self.norm_scratch);
                     let rate = dy_norm_old.map(|o| dy_norm / o);
                     if debug_steps() {
@@ -1375,6 +1495,7 @@ impl Bdf {
             // (the iteration limit it was tuned with, kept when the limit rose to 8)
             let safety = 0.9 * (2 * SAFETY_ITER + 1) as f64 / (2 * SAFETY_ITER + n_iter) as f64;
             system.error_scale(y, rtol, scale);
+            exclude_from_tests(system, scale);
             let ec = self.error_const[order];
             let error_norm = ec * change_norm(system, y, dsum, scale, &mut self.norm_scratch);
             if debug_steps() {

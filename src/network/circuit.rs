@@ -2234,7 +2234,6 @@ fn read_component(
                 head_pa: f
                     .source("head_pa", Dimension::PRESSURE, names)?
                     .unwrap_or(Source::Value(0.0)),
-                last_flow: std::sync::atomic::AtomicU64::new(0),
             })
         }
         "tube" => {

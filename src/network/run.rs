@@ -272,6 +272,34 @@ fn consistent_algebraic(sys: &mut System, t: f64, y: &mut [f64]) -> Result<(), S
         time_s: t,
         message: e.message,
     };
+    // unknowns whose residual is their own Newton correction (quasi-steady tubes' flows) first,
+    // by that correction alone: their solve at given pressures costs one evaluation a pass,
+    // where the coupled Newton below costs one per algebraic unknown
+    let own: Vec<(usize, f64)> = sys.self_correcting.clone();
+    if !own.is_empty() {
+        for pass in 0..=100 {
+            sys.evaluate(t, y, &mut f, None, None).map_err(err)?;
+            // converged: corrections at round-off, or far below the unknown's scale (a still
+            // accumulator neck's flow follows the round-off of its end pressures)
+            let mut converged = true;
+            for &(j, atol) in &own {
+                converged &= f[j].abs() <= (1e-12 * y[j].abs()).max(1e-3 * atol);
+                y[j] += f[j];
+            }
+            if converged {
+                break;
+            }
+            if pass == 100 {
+                return Err(SimError {
+                    time_s: t,
+                    message: "initial flows of the quasi-steady tubes did not converge".into(),
+                });
+            }
+        }
+        if own.len() == alg.len() {
+            return Ok(());
+        }
+    }
     for _ in 0..50 {
         sys.evaluate(t, y, &mut f, None, None).map_err(err)?;
         let r: Vec<f64> = alg.iter().map(|&i| f[i]).collect();

@@ -383,6 +383,15 @@ pub struct OwnState {
     pub atol: f64,
     /// Algebraic (0 = f) rather than differential.
     pub algebraic: bool,
+    /// Whether the local error test and Newton's convergence test measure it (`false` for an
+    /// algebraic unknown that follows others, such as a quasi-steady tube's flow: its end
+    /// pressures pass both tests for it, and a stagnant line's flow of µg/s would otherwise
+    /// set the step).
+    pub error_test: bool,
+    /// An algebraic unknown whose residual is its own Newton correction (in its units, the
+    /// others held): the initial consistency solve relaxes such unknowns by `y += f` before
+    /// the coupled Newton on the rest.
+    pub self_correcting: bool,
 }
 
 /// Ledger categories booked per element (component or node).
@@ -676,6 +685,11 @@ pub struct System {
     pub signal_first_state: Vec<usize>,
     n: usize,
     mass: Vec<f64>,
+    /// Unknowns the local error and convergence tests leave out ([`OwnState::error_test`]).
+    error_test_excluded: Vec<usize>,
+    /// Algebraic unknowns whose residual is their own Newton correction
+    /// ([`OwnState::self_correcting`]), with their absolute scales.
+    pub self_correcting: Vec<(usize, f64)>,
     pattern: Vec<Vec<usize>>,
     atol: Vec<f64>,
     fluid_external: Vec<bool>,
@@ -915,10 +929,18 @@ impl System {
             }
         }
         let mut component_first_state = Vec::new();
+        let mut error_test_excluded = Vec::new();
+        let mut self_correcting = Vec::new();
         for c in &components {
             component_first_state.push(n);
             for s in c.own_states() {
                 mass.push(if s.algebraic { 0.0 } else { 1.0 });
+                if !s.error_test {
+                    error_test_excluded.push(n);
+                }
+                if s.algebraic && s.self_correcting {
+                    self_correcting.push((n, s.atol));
+                }
                 atol.push(s.atol);
                 names.push(format!("{}.{}", c.name(), s.name));
                 n += 1;
@@ -945,6 +967,8 @@ impl System {
             signal_first_state,
             n,
             mass,
+            error_test_excluded,
+            self_correcting,
             pattern: Vec::new(),
             atol,
             fluid_external,
@@ -2443,6 +2467,9 @@ impl OdeSystem for System {
     }
     fn mass(&self) -> &[f64] {
         &self.mass
+    }
+    fn error_test_excluded(&self) -> &[usize] {
+        &self.error_test_excluded
     }
     fn pattern(&self) -> &[Vec<usize>] {
         &self.pattern

@@ -9,11 +9,24 @@
 //! and rough turbulent flow in one smooth expression (so Newton sees no switch), and K the sum
 //! of fitting losses. ρ and μ are those of the upstream lump. ṁ > 0 flows from `a` to `b`.
 //! Validity: incompressible single-phase liquid, L ≫ D_h.
+//!
+//! The flow is an algebraic unknown of the tube (as FLUINT solves its STUBE flows with the
+//! network), with the residual `(Δp + HC − loss(ṁ))/(∂loss/∂ṁ)`: the Newton correction of the
+//! flow alone, in kg/s. Solving the same law for ṁ inside each evaluation instead made the
+//! integrator's predictor compute every flow from predicted pressures: in a still return line
+//! a pressure off by 1 Pa (inside the tolerance) against the mPa of its real drop gave 400
+//! times the flow, and with it a Jacobian (its temperature columns ∝ ṁ) that one Newton
+//! correction away was wrong by 50-100 %; and an accumulator neck's `ṁ ∝ √Δp` sent Newton
+//! across zero flow. As an unknown, the flow is extrapolated from its own history and its
+//! residual is smooth in it. TVC nominal mission (`perf stat -e instructions`): 29,066 ->
+//! 18,863 steps, 3,633 -> 449 Newton failures, 7,360 -> 1,865 Jacobians, 75.1 -> 40.7 G
+//! instructions. The flow takes no part in the local error test or Newton's convergence test
+//! ([`OwnState::error_test`]): its end pressures pass both for it.
 
 use crate::network::bdf::EvalError;
 use crate::network::port::Port;
 use crate::network::signal::Source;
-use crate::network::system::{Component, Ctx, FluidState};
+use crate::network::system::{Component, Ctx, FluidState, OwnState};
 
 /// Churchill (1977) Darcy friction factor for Re > 0 and relative roughness `eps_d`.
 pub fn churchill_friction(re: f64, eps_d: f64) -> f64 {
@@ -178,9 +191,12 @@ pub struct Stube {
     pub geometry: TubeGeometry,
     /// Head HC (Pa), e.g. a hydrostatic head.
     pub head_pa: Source,
-    /// The last flow (warm start of the flow solve; bits of an f64).
-    pub last_flow: std::sync::atomic::AtomicU64,
 }
+
+/// Absolute scale (kg/s) of a quasi-steady tube's flow unknown: the step of its
+/// finite-difference Jacobian column. The flow takes no part in the error and convergence
+/// tests, which its end pressures pass for it.
+pub const FLOW_ATOL_KG_PER_S: f64 = 1e-7;
 
 impl Component for Stube {
     fn name(&self) -> &str {
@@ -192,13 +208,25 @@ impl Component for Stube {
     fn signals(&self) -> Vec<usize> {
         super::signal_list(&[self.head_pa])
     }
+    fn own_states(&self) -> Vec<OwnState> {
+        // the flow is an algebraic unknown: its predictor extrapolates the flow itself, not
+        // the flow the predicted pressures imply, and its residual is smooth in it
+        vec![OwnState {
+            name: "mass_flow_kg_per_s".into(),
+            initial: 0.0,
+            atol: FLOW_ATOL_KG_PER_S,
+            algebraic: true,
+            error_test: false,
+            self_correcting: true,
+        }]
+    }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
         let dp = ctx.fluid[self.a].p - ctx.fluid[self.b].p + super::value(self.head_pa, ctx.signals);
         let (up, mu) = upstream_properties(ctx, self.a, self.b, dp)?;
-        use std::sync::atomic::Ordering::Relaxed;
-        let guess = f64::from_bits(self.last_flow.load(Relaxed));
-        let mdot = self.geometry.flow_from(dp, up.rho, mu, Some(guess));
-        self.last_flow.store(mdot.to_bits(), Relaxed);
+        let mdot = ctx.own[0];
+        let (loss, slope) = self.geometry.loss_and_slope(mdot, up.rho, mu);
+        // the residual is the Newton correction of the flow alone (kg/s; the slope is > 0)
+        ctx.own_rate[0] = (dp - loss) / slope;
         ctx.pressure_driven_flow(self.a, self.b, mdot, dp);
         ctx.output(&[mdot, mdot / up.rho, dp]);
         Ok(())

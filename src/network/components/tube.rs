@@ -46,6 +46,8 @@ impl Component for Tube {
             initial: self.initial_mass_flow_kg_per_s,
             atol: 1e-7,
             algebraic: false,
+            error_test: true,
+            self_correcting: false,
         }]
     }
     fn eval(&self, ctx: &mut Ctx) -> Result<(), EvalError> {
