@@ -680,3 +680,102 @@ wetted_area_m2 = "area"
         .to_string();
     assert!(e.contains("measure") && e.contains("wall.volume_m3"), "{e}");
 }
+
+const THROUGH_FLOW: &str = r#"
+# 30 bar supply -> quasi-steady tube -> a tank starting at 20 bar -> tube -> 10 bar drain: the
+# tank settles to the pressure that passes the same flow through both tubes
+[circuit]
+name = "through-flow"
+fluid = "hlp32"
+
+[simulation]
+until_s = 0.4
+output_interval_s = 0.05
+
+[[lump]]
+name = "supply"
+type = "plenum"
+pressure_pa = 3e6
+temperature_k = 320.0
+
+[[lump]]
+name = "mid"
+type = "tank"
+volume_m3 = 2e-4
+pressure_pa = 2e6
+temperature_k = 300.0
+
+[[lump]]
+name = "drain"
+type = "plenum"
+pressure_pa = 1e6
+temperature_k = 300.0
+
+[[component]]
+name = "in"
+type = "stube"
+from = "supply"
+to = "mid"
+length_m = 2.0
+diameter_m = 0.008
+k_factor = 0.5
+
+[[component]]
+name = "out"
+type = "stube"
+from = "mid"
+to = "drain"
+length_m = 1.0
+diameter_m = 0.006
+k_factor = 0.5
+"#;
+
+#[test]
+fn a_quasi_steady_tubes_flow_unknown_solves_its_loss_law_at_every_output() {
+    // A tube's flow is an algebraic unknown (its residual the flow's own Newton correction),
+    // left out of the error and convergence tests: at the start (the initial consistency
+    // solve) and at every output it must still be the flow the Churchill loss law gives for the
+    // recorded pressure drop at the upstream lump's density and viscosity, as the explicit
+    // inversion `TubeGeometry::flow` computes it. Tolerance: 1e-9 at t = 0 (a converged scalar
+    // Newton), 1e-5 during the run (Newton stops on the pressures).
+    use lumpkit::network::components::stube::TubeGeometry;
+    let d = tempdir("through_flow");
+    std::fs::write(d.join("main.toml"), THROUGH_FLOW).unwrap();
+    let (c, r) = run_file(&d.join("main.toml"));
+    let geometry = |length_m: f64, diameter_m: f64| TubeGeometry {
+        length_m,
+        diameter_m,
+        area_m2: std::f64::consts::PI * diameter_m * diameter_m / 4.0,
+        roughness_m: 0.0,
+        k_factor: 0.5,
+    };
+    let props = c.system.props.clone();
+    let mut turbulent = false;
+    for (tube, up, down, g) in [
+        ("in", "supply", "mid", geometry(2.0, 0.008)),
+        ("out", "mid", "drain", geometry(1.0, 0.006)),
+    ] {
+        for k in 0..=8 {
+            let t = 0.05 * k as f64;
+            let (p, temp) = (
+                at(&r, &format!("{up}.pressure_pa"), t),
+                at(&r, &format!("{up}.temperature_k"), t),
+            );
+            let dp = p - at(&r, &format!("{down}.pressure_pa"), t);
+            let rho = 1.0 / props.specific_volume(p, temp);
+            let mu = props.viscosity(p, temp).expect("hlp32 has a viscosity");
+            let mdot = at(&r, &format!("{tube}.mass_flow_kg_per_s"), t);
+            let explicit = g.flow(dp, rho, mu);
+            let tol = if k == 0 { 1e-9 } else { 1e-5 };
+            assert!(
+                (mdot / explicit - 1.0).abs() < tol,
+                "{tube}, t = {t} s: flow unknown {mdot} kg/s against the law's {explicit} kg/s (dp {dp} Pa)"
+            );
+            turbulent |= mdot * g.diameter_m / (g.area_m2 * mu) > 4000.0;
+        }
+    }
+    assert!(
+        turbulent,
+        "the case should have a tube in turbulent flow (Re > 4000)"
+    );
+}
