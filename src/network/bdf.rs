@@ -505,6 +505,14 @@ impl Broyden {
     }
 }
 
+/// How fast the Newton ceiling relaxes after a step whose Newton converged in at most two
+/// iterations (10 % after a harder one): at 10 % a step, a ceiling set by a failure in the
+/// microsecond steps right after a pump switch took some 150 steps to let h back to seconds
+/// although the error norms were 1e-5 to 1e-3. TVC mission (perf stat): 18,863 -> 15,226
+/// steps, 40.8 -> 37.6 G instructions; golden 8.8 -> 8.45 G; 1.5, 4 and no ceiling after an
+/// easy step the same within 0.3 %; bench_excavator and bench_network unchanged (97.7 G, 145.0 G).
+const CEILING_RELAX_EASY: f64 = 2.0;
+
 /// Smallest `1 − ⟨s_k, z⟩/|s_k|²` Broyden's update divides by: below it the last correction
 /// left the residual along itself about unchanged, and the secant it implies is not trusted.
 /// 0.5 instead: TVC golden 4,448 steps against 4,338; 0.05 the same as 0.2.
@@ -1544,8 +1552,9 @@ impl Bdf {
                 }
             }
             self.last = Some((t_old, h, order));
-            // the ceiling relaxes by 10 % a step, so h probes again after a few steps
-            self.newton_ceiling_s *= 1.1;
+            // the ceiling relaxes, so h probes again after a few steps (by 10 % after a hard
+            // Newton, doubling after an easy one)
+            self.newton_ceiling_s *= if n_iter <= 2 { CEILING_RELAX_EASY } else { 1.1 };
             if self.n_equal_steps < order + 1 {
                 return Ok(self.t);
             }
