@@ -13,6 +13,11 @@
 //! | thermal `arithmetic` | T (algebraic) | `0 = ΣQ` |
 //! | thermal `boundary` | – | T given; outside the system |
 //!
+//! | component | own unknowns | equations |
+//! |---|---|---|
+//! | `stube` (quasi-steady tube) | ṁ (algebraic, outside the error and convergence tests) | `0 = (Δp + HC − loss(ṁ))/(∂loss/∂ṁ)` |
+//! | `tube` (with inertia) | ṁ | `dṁ/dt = (A/L)(Δp + HC − loss(ṁ))` |
+//!
 //! (m, U) states satisfy (T2)/(P2) of PHYSICS.md 1.3 exactly (they are the same balances before
 //! the change of variables); the pressure and temperature are recovered from the EOS at every
 //! evaluation. Their advantage is that the stored mass and energy are linear in the unknowns, so
