@@ -153,6 +153,12 @@ pub trait OdeSystem {
     /// Debug output (`LUMPKIT_DEBUG_BDF=steps`, after a Newton failure): what the system knows
     /// about where `f` bends along the correction `dy` from `y` (none by default).
     fn debug_bend(&mut self, _t: f64, _y: &[f64], _dy: &[f64]) {}
+    /// Keep the warm starts and caches that evaluations update (the EOS inversion's guesses),
+    /// so that debug evaluations at other points can be undone by [`OdeSystem::restore_caches`]
+    /// and a debug run follows the trajectory of the plain one (default: nothing to keep).
+    fn save_caches(&mut self) {}
+    /// Put back what [`OdeSystem::save_caches`] kept.
+    fn restore_caches(&mut self) {}
 }
 
 /// Integrator settings (numerical knobs; every one has a default).
@@ -1478,8 +1484,11 @@ impl Bdf {
                     eprintln!(
                         "bdf newton failure t={t_new:.6e} h={h:.3e} k={order} after {n_iter} iterations, largest last correction: unknown {imax} ({emax:.3e})"
                     );
+                    // the report's evaluations leave the run as it was
+                    system.save_caches();
                     self.debug_jacobian_change(system, t_new, &y_pred[..n], y, rhs, scale, c);
                     self.debug_linearity(system, t_new, y, rhs, scale, c);
+                    system.restore_caches();
                 }
                 self.stats.rejected_steps += 1;
                 self.stats.newton_failures += 1;

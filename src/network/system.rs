@@ -670,6 +670,14 @@ impl Default for NetworkSettings {
     }
 }
 
+/// The evaluation caches a debug report's extra evaluations must not move (see
+/// [`OdeSystem::save_caches`]).
+#[derive(Debug, Clone)]
+struct SavedCaches {
+    guesses: Vec<(f64, f64)>,
+    last_mass: Vec<f64>,
+}
+
 /// The assembled network.
 pub struct System {
     /// Fluid.
@@ -704,6 +712,8 @@ pub struct System {
     /// Mass of each fluid node at its last evaluated state (kg): the error scale of an imposed
     /// lump's energy needs it, and its volume may be driven.
     last_mass: std::cell::RefCell<Vec<f64>>,
+    /// `guesses` and `last_mass` as [`OdeSystem::save_caches`] kept them.
+    saved_caches: Option<SavedCaches>,
     /// Time frozen for a steady solve.
     pub frozen_time: Option<f64>,
     /// End of the current integration segment (the next breakpoint, s). A step that ends
@@ -980,6 +990,7 @@ impl System {
             thermal_external,
             guesses: std::cell::RefCell::new(Vec::new()),
             last_mass: std::cell::RefCell::new(Vec::new()),
+            saved_caches: None,
             frozen_time: None,
             segment_end_s: f64::INFINITY,
             scratch: std::cell::RefCell::new(Scratch::default()),
@@ -2475,6 +2486,18 @@ impl OdeSystem for System {
     }
     fn error_test_excluded(&self) -> &[usize] {
         &self.error_test_excluded
+    }
+    fn save_caches(&mut self) {
+        self.saved_caches = Some(SavedCaches {
+            guesses: self.guesses.borrow().clone(),
+            last_mass: self.last_mass.borrow().clone(),
+        });
+    }
+    fn restore_caches(&mut self) {
+        if let Some(saved) = self.saved_caches.take() {
+            *self.guesses.borrow_mut() = saved.guesses;
+            *self.last_mass.borrow_mut() = saved.last_mass;
+        }
     }
     fn pattern(&self) -> &[Vec<usize>] {
         &self.pattern
