@@ -104,13 +104,10 @@ impl TubeGeometry {
         )
     }
 
-    /// The mass flow with loss `dp` (safeguarded Newton on the monotone loss curve).
+    /// The mass flow with loss `dp` (safeguarded Newton on the monotone loss curve, from the
+    /// upper bound of its bracket): the explicit inversion of the law the tube's flow unknown
+    /// solves with the network.
     pub fn flow(&self, dp: f64, rho: f64, mu: f64) -> f64 {
-        self.flow_from(dp, rho, mu, None)
-    }
-
-    /// [`TubeGeometry::flow`] starting Newton from a guess (the last solution).
-    pub fn flow_from(&self, dp: f64, rho: f64, mu: f64, guess: Option<f64>) -> f64 {
         if dp == 0.0 {
             return 0.0;
         }
@@ -123,10 +120,7 @@ impl TubeGeometry {
             hi = hi.min((2.0 * rho * self.area_m2 * self.area_m2 * target / self.k_factor).sqrt());
         }
         let mut lo = 0.0;
-        let mut m = match guess {
-            Some(g) if g * s > 0.0 && g.abs() < hi => g.abs(),
-            _ => hi,
-        };
+        let mut m = hi;
         for _ in 0..100 {
             let (loss, d) = self.loss_and_slope(m, rho, mu);
             let r = loss - target;
