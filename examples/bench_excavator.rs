@@ -7,7 +7,7 @@
 //! `cargo run --release --example bench_excavator [UNTIL_S]`
 
 use lumpkit::network::circuit;
-use lumpkit::network::run::run;
+use lumpkit::network::partition::{available_threads, run_circuit};
 use std::path::Path;
 
 fn main() {
@@ -25,7 +25,7 @@ fn main() {
         c.run.until_s = u;
     }
     let load = t0.elapsed().as_secs_f64();
-    let r = run(&mut c.system, &c.run, |_| {});
+    let r = run_circuit(&mut c, available_threads(), |_| {});
     if let Some(e) = &r.error {
         eprintln!("run failed: {e}");
         std::process::exit(1);

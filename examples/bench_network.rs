@@ -11,7 +11,7 @@
 //! `cargo run --release --example bench_network`
 
 use lumpkit::network::circuit;
-use lumpkit::network::run::run;
+use lumpkit::network::partition::{available_threads, run_circuit};
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::Path;
@@ -90,13 +90,13 @@ fn bench(label: &str, text: &str, target_s: f64) {
         }
     };
     let build = t0.elapsed().as_secs_f64();
-    let r = run(&mut c.system, &c.run, |_| {});
+    let r = run_circuit(&mut c, available_threads(), |_| {});
     if let Some(e) = &r.error {
         eprintln!("{label}: run failed: {e}");
         std::process::exit(1);
     }
     println!(
-        "{label}: {} unknowns; build {:.3} s; run {:.3} s wall for {:.0} s simulated (real-time factor {:.0}); {} steps ({} rejected, {} by Newton), {} Jacobians, {} factorizations, {} RHS evaluations, {} restarts; energy residual {:.2e}; target < {target_s} s: {}",
+        "{label}: {} unknowns; build {:.3} s; run {:.3} s wall for {:.0} s simulated (real-time factor {:.0}); {} steps ({} rejected, {} by Newton), {} Jacobians, {} factorizations, {} RHS evaluations, {} restarts; {} independent subnetworks on {} threads; energy residual {:.2e}; target < {target_s} s: {}",
         c.system.len(),
         build,
         r.wall_time_s,
@@ -109,6 +109,8 @@ fn bench(label: &str, text: &str, target_s: f64) {
         r.stats.factorizations,
         r.stats.rhs_evaluations,
         r.stats.restarts,
+        r.subnetworks,
+        available_threads().min(r.subnetworks),
         r.ledger.energy_residual_relative,
         if r.wall_time_s < target_s { "met" } else { "NOT met" }
     );

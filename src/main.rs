@@ -99,6 +99,10 @@ struct SimulateArgs {
     /// measured-style pressure trace for another run: `--columns lp.pressure_pa`.
     #[arg(long, value_delimiter = ',')]
     columns: Option<Vec<String>>,
+    /// Threads for a circuit of independent subnetworks (loops that share only boundary
+    /// nodes, plenums and time-only inputs), each integrated on its own; default: the cores.
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 #[derive(Args)]
@@ -1094,7 +1098,10 @@ fn run_simulate(a: SimulateArgs) -> Result<()> {
     }
     let start = c.run.start_s;
     let mut done = 0u64;
-    let r = run::run(&mut c.system, &c.run, |t| {
+    let threads = a
+        .threads
+        .unwrap_or_else(lumpkit::network::partition::available_threads);
+    let r = lumpkit::network::partition::run_circuit(&mut c, threads, |t| {
         let now = ((t - start) / span * 1000.0) as u64;
         if now > done {
             bar.advance(now - done);
@@ -1108,11 +1115,16 @@ fn run_simulate(a: SimulateArgs) -> Result<()> {
         print_json(&output::summary_json(&c.name, &r))?;
     } else {
         eprintln!(
-            "{}: {:.6} s simulated in {:.3} s ({} steps, real-time factor {:.3e}); energy residual {:.3e}",
+            "{}: {:.6} s simulated in {:.3} s ({} steps{}, real-time factor {:.3e}); energy residual {:.3e}",
             c.name,
             r.simulated_time_s,
             r.wall_time_s,
             r.stats.steps,
+            if r.subnetworks > 1 {
+                format!(" over {} independent subnetworks", r.subnetworks)
+            } else {
+                String::new()
+            },
             r.simulated_time_s / r.wall_time_s.max(1e-12),
             r.ledger.energy_residual_relative
         );

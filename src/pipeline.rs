@@ -773,7 +773,8 @@ pub fn run(
             "simulate" => {
                 let path = step.circuit.clone().unwrap_or_default();
                 let mut c = crate::network::circuit::load(&path).map_err(|e| serr(e.to_string()))?;
-                let r = crate::network::run::run(&mut c.system, &c.run, |_| {});
+                let threads = crate::network::partition::available_threads();
+                let r = crate::network::partition::run_circuit(&mut c, threads, |_| {});
                 let dir = out.join(&step.name);
                 let written = crate::network::output::write_all(&dir, &dir.join("plots"), &c, &r, None)
                     .map_err(serr)?;

@@ -201,6 +201,9 @@ pub struct Circuit {
     pub plots: Vec<PlotRequest>,
     /// Report contents.
     pub report: ReportSpec,
+    /// The file's tables after its includes and overrides were applied (what
+    /// [`super::partition`] splits into independent subnetworks).
+    pub source: toml::Table,
 }
 
 struct Names {
@@ -984,6 +987,12 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
     })?;
     expand_includes(&mut root, path, 0)?;
     apply_overrides(&mut root, overrides, path)?;
+    parse_table(root, path)
+}
+
+/// Build a circuit from its tables, includes expanded and overrides applied (`path` names the
+/// file in messages and is the base of relative paths).
+pub fn parse_table(root: toml::Table, path: &Path) -> Result<Circuit, CircuitError> {
     let file = path;
     for key in root.keys() {
         if ![
@@ -1586,6 +1595,7 @@ pub fn parse(text: &str, path: &Path, overrides: &BTreeMap<String, f64>) -> Resu
         run,
         plots,
         report,
+        source: root,
     })
 }
 

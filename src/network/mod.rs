@@ -12,6 +12,7 @@
 //! - [`bdf`]: the stiff variable-order BDF integrator with algebraic equations and quadratures.
 //! - [`run`]: steady start, transient with breakpoints and events, outputs and ledger.
 //! - [`circuit`]: the TOML circuit format.
+//! - [`partition`]: independent subnetworks found in a circuit, run separately and in parallel.
 //! - [`sweep`]: parameter studies (grid, one-at-a-time, Monte Carlo) in parallel, tornado plots.
 //!
 //! ```no_run
@@ -26,6 +27,7 @@ pub mod components;
 pub mod cycle;
 pub mod fluid;
 pub mod output;
+pub mod partition;
 pub mod port;
 pub mod run;
 pub mod signal;

@@ -106,6 +106,7 @@ pub fn summary_json(name: &str, r: &RunResult) -> Value {
         "factorizations": r.stats.factorizations,
         "newton_failures": r.stats.newton_failures,
         "restarts": r.stats.restarts,
+        "subnetworks": r.subnetworks,
         "real_time_factor": if r.wall_time_s > 0.0 { r.simulated_time_s / r.wall_time_s } else { f64::INFINITY },
         "error": r.error.as_ref().map(|e| e.to_string()),
         "warnings": r.warnings,

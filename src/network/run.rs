@@ -84,6 +84,25 @@ pub struct Ledger {
     pub elements: Vec<LedgerEntry>,
 }
 
+impl Ledger {
+    /// A ledger of nothing (a run that wrote no output).
+    pub fn empty() -> Self {
+        Self {
+            stored_energy_start_j: 0.0,
+            stored_energy_end_j: 0.0,
+            external_energy_in_j: 0.0,
+            throughput_j: 0.0,
+            energy_residual_j: 0.0,
+            energy_residual_relative: 0.0,
+            mass_start_kg: 0.0,
+            mass_end_kg: 0.0,
+            mass_in_kg: 0.0,
+            mass_residual_relative: 0.0,
+            elements: Vec::new(),
+        }
+    }
+}
+
 /// One element's integrated ledger terms.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct LedgerEntry {
@@ -122,6 +141,9 @@ pub struct RunResult {
     pub error: Option<SimError>,
     /// Warnings (ledger residual, ...).
     pub warnings: Vec<String>,
+    /// Independent subnetworks integrated separately ([`super::partition`]; 1 for one
+    /// integration of the whole network).
+    pub subnetworks: usize,
 }
 
 impl RunResult {
@@ -667,37 +689,9 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                 elements,
             }
         }
-        None => Ledger {
-            stored_energy_start_j: 0.0,
-            stored_energy_end_j: 0.0,
-            external_energy_in_j: 0.0,
-            throughput_j: 0.0,
-            energy_residual_j: 0.0,
-            energy_residual_relative: 0.0,
-            mass_start_kg: 0.0,
-            mass_end_kg: 0.0,
-            mass_in_kg: 0.0,
-            mass_residual_relative: 0.0,
-            elements: Vec::new(),
-        },
+        None => Ledger::empty(),
     };
-    if ledger.energy_residual_relative > settings.residual_warning {
-        let worst = ledger
-            .elements
-            .iter()
-            .filter(|e| e.advected_energy_in_j != 0.0)
-            .max_by(|a, b| {
-                a.advected_energy_in_j
-                    .abs()
-                    .total_cmp(&b.advected_energy_in_j.abs())
-            })
-            .map(|e| e.name.clone())
-            .unwrap_or_else(|| "(no single element)".into());
-        warnings.push(format!(
-            "energy residual {:.3e} of the throughput exceeds {:.0e}; the element with the largest exchange across the boundary is '{worst}' (every unknown is conservative, so the residual follows Newton's convergence: tighten rtol)",
-            ledger.energy_residual_relative, settings.residual_warning
-        ));
-    }
+    warnings.extend(residual_warning(&ledger, settings.residual_warning));
     RunResult {
         columns,
         rows: rec.rows,
@@ -707,10 +701,37 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
         simulated_time_s: t_reached - t0,
         error,
         warnings,
+        subnetworks: 1,
     }
 }
 
-fn stats_add(total: &mut BdfStats, s: &BdfStats) {
+/// The warning of a residual over `limit`, naming the element with the largest exchange across
+/// the boundary.
+pub(crate) fn residual_warning(ledger: &Ledger, limit: f64) -> Option<String> {
+    if !(ledger.energy_residual_relative > limit) {
+        return None;
+    }
+    let worst = ledger
+        .elements
+        .iter()
+        .filter(|e| e.advected_energy_in_j != 0.0)
+        .max_by(|a, b| {
+            a.advected_energy_in_j
+                .abs()
+                .total_cmp(&b.advected_energy_in_j.abs())
+        })
+        .map(|e| e.name.clone())
+        .unwrap_or_else(|| "(no single element)".into());
+    Some(format!(
+        "{RESIDUAL_WARNING_START} {:.3e} of the throughput exceeds {limit:.0e}; the element with the largest exchange across the boundary is '{worst}' (every unknown is conservative, so the residual follows Newton's convergence: tighten rtol)",
+        ledger.energy_residual_relative
+    ))
+}
+
+/// How [`residual_warning`]'s message starts.
+pub(crate) const RESIDUAL_WARNING_START: &str = "energy residual";
+
+pub(crate) fn stats_add(total: &mut BdfStats, s: &BdfStats) {
     total.steps += s.steps;
     total.rejected_steps += s.rejected_steps;
     total.newton_failures += s.newton_failures;

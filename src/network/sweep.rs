@@ -44,7 +44,7 @@
 
 use super::circuit::{self, CircuitError, ReportSpec};
 use super::output::metric_value;
-use super::run::{run, RunResult};
+use super::run::RunResult;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -617,7 +617,8 @@ pub fn run_study(
                         error: Some(e.to_string()),
                     },
                     Ok(mut c) => {
-                        let res = run(&mut c.system, &c.run, |_| {});
+                        // the runs already share the cores
+                        let res = super::partition::run_circuit(&mut c, 1, |_| {});
                         StudyRun {
                             values: sets[i].clone(),
                             outputs: study.outputs.iter().map(|o| o.value(&res, &c.report)).collect(),

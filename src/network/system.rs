@@ -1286,6 +1286,31 @@ impl System {
         self.n == 0
     }
 
+    /// Names of the nodes and signals that hold no unknown and read none: boundary nodes,
+    /// plenums and stateless time-only signals. Independent subnetworks may each hold a copy
+    /// of them ([`super::partition`]).
+    pub fn external_names(&self) -> Vec<&str> {
+        let fluid = self
+            .fluid_nodes
+            .iter()
+            .zip(&self.fluid_external)
+            .filter(|(_, &e)| e)
+            .map(|(n, _)| n.name.as_str());
+        let thermal = self
+            .thermal_nodes
+            .iter()
+            .zip(&self.thermal_external)
+            .filter(|(_, &e)| e)
+            .map(|(n, _)| n.name.as_str());
+        let signals = self
+            .signals
+            .iter()
+            .enumerate()
+            .filter(|&(k, _)| self.time_only_signal[k] && self.n_signal_states[k] == 0)
+            .map(|(_, s)| s.name.as_str());
+        fluid.chain(thermal).chain(signals).collect()
+    }
+
     /// Ledger elements: components first, then fluid nodes.
     pub fn n_elements(&self) -> usize {
         self.components.len() + self.fluid_nodes.len()
