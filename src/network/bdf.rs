@@ -109,6 +109,13 @@ pub trait OdeSystem {
     /// and internal energy measures a change by the pressure and temperature change it makes:
     /// a cooling lump's mass change that keeps its pressure is no error of the pressure.
     fn error_coordinates(&self, _y: &[f64], _dy: &mut [f64]) {}
+    /// The maps [`OdeSystem::error_coordinates`] applies at `y`, as (first unknown of the
+    /// pair, 2×2 map) into `out` (default: none, the unknowns themselves). The integrator takes
+    /// them once per Newton attempt and once per accepted step, where the norms of a step
+    /// would otherwise each recompute them.
+    fn error_maps(&self, _y: &[f64], out: &mut Vec<(usize, [[f64; 2]; 2])>) {
+        out.clear();
+    }
     /// Pairs of unknowns `(j, j + 1)` whose Jacobian is taken along their error coordinates
     /// instead of along the unknowns (default: none). See [`OdeSystem::coordinate_map`].
     fn coordinate_blocks(&self) -> Vec<usize> {
@@ -487,6 +494,9 @@ pub struct Bdf {
     g: Vec<f64>,
     scale: Vec<f64>,
     norm_scratch: Vec<f64>,
+    /// The error-coordinate maps of the current Newton attempt (at its predictor) or of the
+    /// last accepted step (at its solution).
+    maps: Vec<ErrorMap>,
     /// Broyden memory of the current Newton attempt: the corrections, their scaled error
     /// coordinates, and the squares of their norms.
     broyden: Broyden,
@@ -538,11 +548,23 @@ fn exclude_from_tests(system: &dyn OdeSystem, scale: &mut [f64]) {
     }
 }
 
-/// The weighted RMS norm of a change `dy` at `y`, measured in the system's error coordinates.
-fn change_norm(system: &dyn OdeSystem, y: &[f64], dy: &[f64], scale: &[f64], scratch: &mut Vec<f64>) -> f64 {
+/// Apply error-coordinate maps ([`OdeSystem::error_maps`]) to a change, in place.
+fn apply_maps(maps: &[ErrorMap], dy: &mut [f64]) {
+    for &(s, a) in maps {
+        let (dm, de) = (dy[s], dy[s + 1]);
+        dy[s] = a[0][0] * dm + a[0][1] * de;
+        dy[s + 1] = a[1][0] * dm + a[1][1] * de;
+    }
+}
+
+/// One pair's error-coordinate map: its first unknown and the 2×2 map.
+type ErrorMap = (usize, [[f64; 2]; 2]);
+
+/// The weighted RMS norm of a change `dy`, measured in the error coordinates of `maps`.
+fn change_norm(maps: &[ErrorMap], dy: &[f64], scale: &[f64], scratch: &mut Vec<f64>) -> f64 {
     scratch.clear();
     scratch.extend_from_slice(dy);
-    system.error_coordinates(y, scratch);
+    apply_maps(maps, scratch);
     rms(scratch, scale)
 }
 
@@ -669,6 +691,7 @@ impl Bdf {
             g: vec![0.0; nq],
             scale: vec![0.0; n],
             norm_scratch: Vec::with_capacity(n),
+            maps: Vec::new(),
             broyden: Broyden::default(),
         };
         bdf.restart(system, t0, y0, q0, t_bound)?;
@@ -787,9 +810,10 @@ impl Bdf {
         let h = match h_hint.or(self.settings.first_step_s) {
             Some(h) => h,
             None => {
+                system.error_maps(y, &mut self.maps);
                 let d0: f64 = rms(y, &self.scale);
                 let fd: Vec<f64> = (0..n).map(|i| self.f[i] * mass[i]).collect();
-                let d1: f64 = change_norm(system, y, &fd, &self.scale, &mut self.norm_scratch);
+                let d1: f64 = change_norm(&self.maps, &fd, &self.scale, &mut self.norm_scratch);
                 let h0 = if d0 < 1e-5 || d1 < 1e-5 {
                     1e-6
                 } else {
@@ -802,7 +826,7 @@ impl Bdf {
                     Ok(()) => {
                         self.stats.rhs_evaluations += 1;
                         let df: Vec<f64> = (0..n).map(|i| (f1[i] - self.f[i]) * mass[i]).collect();
-                        let d2 = change_norm(system, y, &df, &self.scale, &mut self.norm_scratch) / h0;
+                        let d2 = change_norm(&self.maps, &df, &self.scale, &mut self.norm_scratch) / h0;
                         let h1 = if d1.max(d2) <= 1e-15 {
                             (h0 * 1e-3).max(1e-6)
                         } else {
@@ -1257,15 +1281,16 @@ impl Bdf {
     /// correction of this attempt, `B_{k+1} = B_k + F_{k+1} s_kᵀW/(s_kᵀ W s_k)`, applied in the
     /// product form that needs only the stored corrections (Kelley 1995, Algorithm brsol), with
     /// W the error weights. Stores the new correction.
-    fn broyden_correction(&mut self, system: &dyn OdeSystem, y_at: &[f64], z: &mut [f64], scale: &[f64]) {
+    fn broyden_correction(&mut self, z: &mut [f64], scale: &[f64]) {
         let n = self.n;
+        let maps = &self.maps;
         let b = &mut self.broyden;
         if b.off {
             return;
         }
         b.z_w.clear();
         b.z_w.extend_from_slice(z);
-        system.error_coordinates(y_at, &mut b.z_w);
+        apply_maps(maps, &mut b.z_w);
         b.z_w.iter_mut().zip(scale).for_each(|(x, s)| *x /= s);
         let dot = |a: &[f64], c: &[f64]| a.iter().zip(c).map(|(x, y)| x * y).sum::<f64>();
         let k = b.len;
@@ -1366,6 +1391,7 @@ impl Bdf {
             }
             system.error_scale(&y_pred[..n], rtol, scale);
             exclude_from_tests(system, scale);
+            system.error_maps(&y_pred[..n], &mut self.maps);
             let c = h / self.alpha[order];
             // Simplified Newton.
             let mut converged = false;
@@ -1417,9 +1443,9 @@ impl Bdf {
                     }
                     self.solve(rhs);
                     if broyden_on() {
-                        self.broyden_correction(system, &y_pred[..n], rhs, scale);
+                        self.broyden_correction(rhs, scale);
                     }
-                    let dy_norm = change_norm(system, y, rhs, scale, &mut self.norm_scratch);
+                    let dy_norm = change_norm(&self.maps, rhs, scale, &mut self.norm_scratch);
                     let rate = dy_norm_old.map(|o| dy_norm / o);
                     if debug_steps() {
                         let mut v: Vec<(usize, f64)> = self
@@ -1514,7 +1540,8 @@ impl Bdf {
             system.error_scale(y, rtol, scale);
             exclude_from_tests(system, scale);
             let ec = self.error_const[order];
-            let error_norm = ec * change_norm(system, y, dsum, scale, &mut self.norm_scratch);
+            system.error_maps(y, &mut self.maps);
+            let error_norm = ec * change_norm(&self.maps, dsum, scale, &mut self.norm_scratch);
             if debug_steps() {
                 let (imax, emax) = worst_scaled(&self.norm_scratch, scale);
                 eprintln!(
@@ -1569,13 +1596,13 @@ impl Bdf {
             }
             let err_m = if order > 1 {
                 self.error_const[order - 1]
-                    * change_norm(system, y, &self.d[order][..n], scale, &mut self.norm_scratch)
+                    * change_norm(&self.maps, &self.d[order][..n], scale, &mut self.norm_scratch)
             } else {
                 f64::INFINITY
             };
             let err_p = if order < self.settings.max_order.min(MAX_ORDER) {
                 self.error_const[order + 1]
-                    * change_norm(system, y, &self.d[order + 2][..n], scale, &mut self.norm_scratch)
+                    * change_norm(&self.maps, &self.d[order + 2][..n], scale, &mut self.norm_scratch)
             } else {
                 f64::INFINITY
             };

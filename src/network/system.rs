@@ -2581,6 +2581,14 @@ impl OdeSystem for System {
             }
         }
     }
+    fn error_maps(&self, y: &[f64], out: &mut Vec<(usize, [[f64; 2]; 2])>) {
+        out.clear();
+        for (i, node) in self.fluid_nodes.iter().enumerate() {
+            if let Some(a) = self.error_map(i, y) {
+                out.push((node.first_state, a));
+            }
+        }
+    }
     fn coordinate_blocks(&self) -> Vec<usize> {
         self.fluid_nodes
             .iter()
