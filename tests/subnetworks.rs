@@ -169,3 +169,30 @@ fn loops_that_a_node_or_a_controller_couples_run_together() {
     let c = parse(&loops(1, ""));
     assert_eq!(try_split(&c).err().as_deref(), Some("one network"));
 }
+
+#[test]
+fn a_failing_subnetwork_stops_the_merged_run_with_its_name_and_time() {
+    // loop 1's pump is 500 times larger: it pulls its inlet lump below the vapour pressure
+    let text = loops(2, "").replacen(
+        "displacement_m3_per_rev = 2e-6\nspeed_rad_per_s = \"speed1\"",
+        "displacement_m3_per_rev = 1e-3\nspeed_rad_per_s = \"speed1\"",
+        1,
+    );
+    assert_ne!(text, loops(2, ""));
+    let mut c = parse(&text);
+    let r = run_circuit(&mut c, 2, |_| {});
+    assert_eq!(r.subnetworks, 2);
+    let e = r.error.expect("loop 1 fails");
+    assert!(
+        e.message.contains("in the subnetwork of 'l1_0'") && e.message.contains("'l1_2'"),
+        "{e}"
+    );
+    // the rows kept are those both loops reached, up to the failure
+    assert!(r.simulated_time_s < 600.0);
+    let last = r.rows.last().map_or(0.0, |row| row[0]);
+    assert!(
+        last <= e.time_s + 1e-9,
+        "last row {last} after the failure at {}",
+        e.time_s
+    );
+}

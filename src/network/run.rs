@@ -495,6 +495,12 @@ fn next_breakpoint(sys: &System, t: f64) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
+/// `LUMPKIT_DEBUG_BREAKPOINTS`: print each breakpoint's time and the signals that switch there.
+fn debug_breakpoints() -> bool {
+    static D: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *D.get_or_init(|| std::env::var_os("LUMPKIT_DEBUG_BREAKPOINTS").is_some())
+}
+
 /// Run the network. On a failure the rows written so far are returned with the error.
 pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f64)) -> RunResult {
     let start = Instant::now();
@@ -624,6 +630,9 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
             t_reached = t_stop;
             progress(t_stop);
             if let Some((te, k)) = first_event {
+                if debug_breakpoints() {
+                    eprintln!("event t = {te:.6} s: {}", sys.signals[k].name);
+                }
                 bdf.dense(te, &mut buf);
                 yn = buf[..sys.len()].to_vec();
                 let qn = buf[sys.len()..].to_vec();
@@ -636,6 +645,18 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
             // every breakpoint is a discontinuity of some signal (a stateless one too: a sine
             // starting, a step table): the history before it is not the solution after it
             if at_breakpoint {
+                if debug_breakpoints() {
+                    let names: Vec<&str> = sys
+                        .signals
+                        .iter()
+                        .filter(|s| {
+                            (s.next_breakpoint(t_old) - t_bp).abs()
+                                <= BREAKPOINT_TOLERANCE_S * t_bp.abs().max(1.0)
+                        })
+                        .map(|s| s.name.as_str())
+                        .collect();
+                    eprintln!("breakpoint t = {t_new:.6} s: {}", names.join(", "));
+                }
                 apply_breakpoints(sys, t_new, &yn)?;
                 let qn = bdf.q().to_vec();
                 bdf.restart(sys, t_new, &yn, &qn, t_end).map_err(map)?;
@@ -648,6 +669,9 @@ pub fn run(sys: &mut System, settings: &RunSettings, mut progress: impl FnMut(f6
                     k_out += 1;
                 }
             } else if kink && t_new < t_end - BREAKPOINT_TOLERANCE_S {
+                if debug_breakpoints() {
+                    eprintln!("kink t = {t_new:.6} s");
+                }
                 let qn = bdf.q().to_vec();
                 bdf.restart_at_kink(sys, t_new, &yn, &qn, t_end).map_err(map)?;
             }
