@@ -196,3 +196,76 @@ fn a_failing_subnetwork_stops_the_merged_run_with_its_name_and_time() {
         e.time_s
     );
 }
+
+#[test]
+fn a_plenum_shared_by_two_loops_sums_their_exchanges() {
+    // each loop's middle lump bleeds to one supply plenum at a lower pressure
+    let mut extra = String::from(
+        "[[lump]]\nname = \"supply\"\ntype = \"plenum\"\npressure_pa = 1.9e6\ntemperature_k = 310.0\n\n",
+    );
+    for i in 0..2 {
+        extra.push_str(&format!(
+            "[[component]]\nname = \"bleed{i}\"\ntype = \"stube\"\nfrom = \"l{i}_1\"\nto = \"supply\"\nlength_m = 2.0\ndiameter_m = 0.002\nk_factor = 1.0\n\n"
+        ));
+    }
+    let text = loops(2, &extra);
+    let mut whole = parse(&text);
+    let w = run(&mut whole.system, &whole.run, |_| {});
+    assert!(w.error.is_none(), "{:?}", w.error);
+    let mut split = parse(&text);
+    let s = run_circuit(&mut split, 2, |_| {});
+    assert!(s.error.is_none(), "{:?}", s.error);
+    assert_eq!(s.subnetworks, 2, "the plenum joins nothing");
+    // the plenum's net inflow is both loops' bleeds (each group holds one of them)
+    let (ws, ss) = (
+        w.series("supply.net_inflow_kg_per_s").unwrap(),
+        s.series("supply.net_inflow_kg_per_s").unwrap(),
+    );
+    // each group holds one bleed: the merged inflow is their sum, and the whole run's
+    let flow = |n: &str| {
+        s.series(&format!("{n}.mass_flow_kg_per_s"))
+            .unwrap_or_else(|| panic!("no {n} flow"))
+    };
+    let (b0, b1) = (flow("bleed0"), flow("bleed1"));
+    for k in 1..ss.len() {
+        assert!(b0[k] > 1e-6 && b1[k] > 1e-6, "both loops bleed into the supply");
+        assert!(
+            (ss[k] - b0[k] - b1[k]).abs() < 1e-9 * ss[k],
+            "{} vs {} + {}",
+            ss[k],
+            b0[k],
+            b1[k]
+        );
+        assert!(
+            (ws[k] - ss[k]).abs() < 1e-2 * ws[k],
+            "whole {} vs split {}",
+            ws[k],
+            ss[k]
+        );
+    }
+    // the ledger books each exchange with the plenum on its path: the merged ledger has both
+    let mass_in = |r: &RunResult, n: &str| {
+        r.ledger
+            .elements
+            .iter()
+            .find(|e| e.name == n)
+            .map_or(0.0, |e| e.mass_in_kg)
+    };
+    for n in ["bleed0", "bleed1"] {
+        let (mw, ms) = (mass_in(&w, n), mass_in(&s, n));
+        assert!(mw < 0.0, "{n} takes mass out of the system: {mw}");
+        assert!((mw - ms).abs() < 1e-2 * mw.abs(), "{n}: whole {mw} vs split {ms}");
+    }
+    let dm = (s.ledger.mass_in_kg - w.ledger.mass_in_kg).abs() / w.ledger.mass_in_kg.abs();
+    assert!(dm < 1e-2, "mass out of the loops: split and whole differ by {dm}");
+    assert!(
+        s.ledger.mass_residual_relative < 1e-6,
+        "{}",
+        s.ledger.mass_residual_relative
+    );
+    assert!(
+        s.ledger.energy_residual_relative < 1e-6,
+        "{}",
+        s.ledger.energy_residual_relative
+    );
+}

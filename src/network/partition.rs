@@ -369,7 +369,7 @@ fn lost_run(c: &Circuit) -> RunResult {
 enum ColumnSource {
     /// The column of one subnetwork's run.
     Part(usize, usize),
-    /// The sum over the subnetworks (ledger totals).
+    /// The sum over the subnetworks (ledger totals, a shared plenum's net inflow).
     Sum(Vec<(usize, usize)>),
 }
 
@@ -393,7 +393,9 @@ fn merge(c: &Circuit, labels: &[String], parts: Vec<RunResult>) -> RunResult {
                 .iter()
                 .enumerate()
                 .filter_map(|(p, ix)| ix.get(name.as_str()).map(|&k| (p, k)));
-            if name.starts_with("ledger.") {
+            // additive over the groups: the ledger totals, and the net inflow of a shared
+            // plenum (each group holds its own paths at it)
+            if name.starts_with("ledger.") || name.ends_with(".net_inflow_kg_per_s") {
                 ColumnSource::Sum(found.collect())
             } else {
                 let (p, k) = found.into_iter().next().unwrap_or((usize::MAX, 0));
