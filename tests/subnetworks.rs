@@ -195,6 +195,17 @@ fn a_failing_subnetwork_stops_the_merged_run_with_its_name_and_time() {
         "last row {last} after the failure at {}",
         e.time_s
     );
+    // the energy totals are the last row's (the other loop ran on to the end)
+    let k = r.columns.len();
+    if let Some(row) = r.rows.last() {
+        assert_eq!(r.ledger.energy_residual_j, row[k - 4] - row[k - 3]);
+        assert_eq!(r.ledger.throughput_j, row[k - 1]);
+    }
+    assert!(
+        r.warnings.iter().any(|w| w.contains("a subnetwork failed")),
+        "{:?}",
+        r.warnings
+    );
 }
 
 #[test]
@@ -268,4 +279,35 @@ fn a_plenum_shared_by_two_loops_sums_their_exchanges() {
         "{}",
         s.ledger.energy_residual_relative
     );
+}
+
+#[test]
+fn a_correlation_tie_on_a_plenum_keeps_every_path_through_it_in_its_group() {
+    // the duct film at plenum P reads the through-flow of P (orifice pq); a tank draining to
+    // the other plenum Q stays apart. Found by review: before P was kept out of the shared
+    // entries, the film's group lost pq and w ended at 336.0 K instead of 349.97 K.
+    let text = "[circuit]\nname = \"tie on a plenum\"\nfluid = \"hlp32\"\n\n[simulation]\nuntil_s = 100.0\noutput_interval_s = 10.0\n\n\
+        [[lump]]\nname = \"a\"\ntype = \"tank\"\nvolume_m3 = 1e-3\npressure_pa = 2e5\ntemperature_k = 300.0\n\n\
+        [[lump]]\nname = \"P\"\ntype = \"plenum\"\npressure_pa = 3e5\ntemperature_k = 350.0\n\n\
+        [[lump]]\nname = \"Q\"\ntype = \"plenum\"\npressure_pa = 1e5\ntemperature_k = 300.0\n\n\
+        [[node]]\nname = \"w\"\ntype = \"diffusion\"\ncapacitance_j_per_k = 100.0\ntemperature_k = 300.0\n\n\
+        [[component]]\nname = \"oa\"\ntype = \"orifice\"\nfrom = \"a\"\nto = \"Q\"\ncda_m2 = 1e-7\n\n\
+        [[component]]\nname = \"pq\"\ntype = \"orifice\"\nfrom = \"P\"\nto = \"Q\"\ncda_m2 = 1e-5\n\n\
+        [[component]]\nname = \"film\"\ntype = \"tie\"\nlump = \"P\"\nnode = \"w\"\ncorrelation = \"duct\"\ndiameter_m = 0.01\nlength_m = 1.0\nwetted_area_m2 = 0.03\n";
+    let mut whole = parse(text);
+    let w = run(&mut whole.system, &whole.run, |_| {});
+    let mut split = parse(text);
+    let s = run_circuit(&mut split, 2, |_| {});
+    assert!(w.error.is_none() && s.error.is_none());
+    assert_eq!(s.subnetworks, 2, "{{a, oa}} and {{P, pq, film, w}}");
+    let (tw, ts) = (
+        w.series("w.temperature_k").unwrap(),
+        s.series("w.temperature_k").unwrap(),
+    );
+    for (a, b) in tw.iter().zip(&ts) {
+        assert!((a - b).abs() < 1e-3, "w: whole {a} K vs split {b} K");
+    }
+    let ua = s.series("film.ua_w_per_k").unwrap();
+    let ua_w = w.series("film.ua_w_per_k").unwrap();
+    assert!((ua[ua.len() - 1] - ua_w[ua_w.len() - 1]).abs() < 1e-6 * ua_w[ua_w.len() - 1]);
 }

@@ -316,9 +316,13 @@ fn run_split(
                 let Some(mut sub) = queue.lock().ok().and_then(|mut q| q[i].take()) else {
                     continue;
                 };
-                let r = run::run(&mut sub.system, &sub.run, |t| {
-                    reached[i].store(t.to_bits(), Ordering::Relaxed)
-                });
+                // a panic in one group is reported as its failure, not the whole run's
+                let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    run::run(&mut sub.system, &sub.run, |t| {
+                        reached[i].store(t.to_bits(), Ordering::Relaxed)
+                    })
+                }))
+                .unwrap_or_else(|_| lost_run(&sub));
                 reached[i].store(sub.run.until_s.to_bits(), Ordering::Relaxed);
                 if let Ok(mut g) = results.lock() {
                     g[i] = Some(r);
@@ -347,7 +351,7 @@ fn run_split(
     r
 }
 
-/// The result of a subnetwork whose worker died (a panic), so the merge reports it.
+/// The result of a subnetwork whose run panicked, so the merge reports it.
 fn lost_run(c: &Circuit) -> RunResult {
     RunResult {
         columns: vec!["time_s".into()],
@@ -358,7 +362,7 @@ fn lost_run(c: &Circuit) -> RunResult {
         simulated_time_s: 0.0,
         error: Some(SimError {
             time_s: c.run.start_s,
-            message: "the subnetwork's run stopped without a result".into(),
+            message: "the subnetwork's run panicked (a bug: please report it with the circuit)".into(),
         }),
         warnings: Vec::new(),
         subnetworks: 1,
@@ -485,6 +489,23 @@ fn merge(c: &Circuit, labels: &[String], parts: Vec<RunResult>) -> RunResult {
                     message: format!("in the subnetwork of '{label}': {}", e.message),
                 });
             }
+        }
+    }
+    // a failed group cut the rows short: the energy totals are those of the last row kept (the
+    // other groups ran on), and the element ledger is each group's own at its end
+    if error.is_some() {
+        if let Some(last) = rows.last() {
+            let k = columns.len();
+            let (de, ext, thr) = (last[k - 4], last[k - 3], last[k - 1]);
+            ledger.stored_energy_end_j = ledger.stored_energy_start_j + de;
+            ledger.external_energy_in_j = ext;
+            ledger.throughput_j = thr;
+            ledger.energy_residual_j = de - ext;
+            ledger.energy_residual_relative = if thr > 0.0 { (de - ext).abs() / thr } else { 0.0 };
+            warnings.push(format!(
+                "a subnetwork failed: the energy totals are those at t = {} s, the last output all subnetworks reached; each element's ledger is its subnetwork's own at its end",
+                last[0]
+            ));
         }
     }
     warnings.extend(run::residual_warning(&ledger, c.run.residual_warning));

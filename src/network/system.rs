@@ -38,7 +38,8 @@
 use super::bdf::{EvalError, OdeSystem};
 use super::fluid::Fluid;
 use super::port::Port;
-use super::signal::{Signal, SignalContext};
+use super::signal::{Signal, SignalContext, SignalKind};
+use std::collections::HashSet;
 use std::sync::Arc;
 
 /// How a tank's volume behaves.
@@ -1287,27 +1288,47 @@ impl System {
     }
 
     /// Names of the nodes and signals that hold no unknown and read none: boundary nodes,
-    /// plenums and stateless time-only signals. Independent subnetworks may each hold a copy
-    /// of them ([`super::partition`]).
+    /// plenums (but those whose through-flow a component reads) and stateless time-only
+    /// signals (but controllers and thresholds, which may read states at breakpoints).
+    /// Independent subnetworks may each hold a copy of them ([`super::partition`]).
     pub fn external_names(&self) -> Vec<&str> {
         let fluid = self
             .fluid_nodes
             .iter()
             .zip(&self.fluid_external)
-            .filter(|(_, &e)| e)
-            .map(|(n, _)| n.name.as_str());
+            .enumerate()
+            .filter(|(_, (_, &e))| e)
+            .map(|(i, (n, _))| (n.name.as_str(), i));
         let thermal = self
             .thermal_nodes
             .iter()
             .zip(&self.thermal_external)
             .filter(|(_, &e)| e)
             .map(|(n, _)| n.name.as_str());
+        // a sampled PID reads its measure only at its breakpoints, outside `measured_ports`
+        let reads_states =
+            |s: &Signal| matches!(s.kind, SignalKind::Pid { .. } | SignalKind::Threshold { .. });
         let signals = self
             .signals
             .iter()
             .enumerate()
-            .filter(|&(k, _)| self.time_only_signal[k] && self.n_signal_states[k] == 0)
+            .filter(|&(k, s)| self.time_only_signal[k] && self.n_signal_states[k] == 0 && !reads_states(s))
             .map(|(_, s)| s.name.as_str());
+        // a plenum whose through-flow a later-phase component reads (a correlation tie, a
+        // cooler) couples every path at it
+        let read_through: HashSet<usize> = self
+            .components
+            .iter()
+            .filter(|c| c.phase() > 1)
+            .flat_map(|c| c.ports())
+            .filter_map(|p| match p {
+                Port::Fluid(i) => Some(i),
+                Port::Thermal(_) => None,
+            })
+            .collect();
+        let fluid = fluid
+            .filter(move |(_, i)| !read_through.contains(i))
+            .map(|(n, _)| n);
         fluid.chain(thermal).chain(signals).collect()
     }
 
