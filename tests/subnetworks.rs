@@ -61,6 +61,17 @@ fn parse(text: &str) -> circuit::Circuit {
     circuit::parse(text, Path::new("loops.toml"), &BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// The circuit run whole (one integration) and split (on 2 threads), both without error.
+fn whole_and_split(text: &str) -> (RunResult, RunResult) {
+    let mut whole = parse(text);
+    let w = run(&mut whole.system, &whole.run, |_| {});
+    assert!(w.error.is_none(), "{:?}", w.error);
+    let mut split = parse(text);
+    let s = run_circuit(&mut split, 2, |_| {});
+    assert!(s.error.is_none(), "{:?}", s.error);
+    (w, s)
+}
+
 /// The largest difference of column `name` between the two runs, relative to `scale`.
 fn worst(a: &RunResult, b: &RunResult, name: &str, scale: f64) -> f64 {
     let (ka, kb) = (a.column(name).unwrap(), b.column(name).unwrap());
@@ -74,12 +85,7 @@ fn worst(a: &RunResult, b: &RunResult, name: &str, scale: f64) -> f64 {
 #[test]
 fn independent_loops_run_separately_and_match_the_whole_run() {
     let text = loops(3, "");
-    let mut whole = parse(&text);
-    let w = run(&mut whole.system, &whole.run, |_| {});
-    assert!(w.error.is_none(), "{:?}", w.error);
-    let mut split = parse(&text);
-    let s = run_circuit(&mut split, 2, |_| {});
-    assert!(s.error.is_none(), "{:?}", s.error);
+    let (w, s) = whole_and_split(&text);
     // three loops, the shared boundaries and the shared table copied into each
     assert_eq!(s.subnetworks, 3);
     assert_eq!(w.subnetworks, 1);
@@ -220,12 +226,7 @@ fn a_plenum_shared_by_two_loops_sums_their_exchanges() {
         ));
     }
     let text = loops(2, &extra);
-    let mut whole = parse(&text);
-    let w = run(&mut whole.system, &whole.run, |_| {});
-    assert!(w.error.is_none(), "{:?}", w.error);
-    let mut split = parse(&text);
-    let s = run_circuit(&mut split, 2, |_| {});
-    assert!(s.error.is_none(), "{:?}", s.error);
+    let (w, s) = whole_and_split(&text);
     assert_eq!(s.subnetworks, 2, "the plenum joins nothing");
     // the plenum's net inflow is both loops' bleeds (each group holds one of them)
     let (ws, ss) = (
@@ -294,11 +295,7 @@ fn a_correlation_tie_on_a_plenum_keeps_every_path_through_it_in_its_group() {
         [[component]]\nname = \"oa\"\ntype = \"orifice\"\nfrom = \"a\"\nto = \"Q\"\ncda_m2 = 1e-7\n\n\
         [[component]]\nname = \"pq\"\ntype = \"orifice\"\nfrom = \"P\"\nto = \"Q\"\ncda_m2 = 1e-5\n\n\
         [[component]]\nname = \"film\"\ntype = \"tie\"\nlump = \"P\"\nnode = \"w\"\ncorrelation = \"duct\"\ndiameter_m = 0.01\nlength_m = 1.0\nwetted_area_m2 = 0.03\n";
-    let mut whole = parse(text);
-    let w = run(&mut whole.system, &whole.run, |_| {});
-    let mut split = parse(text);
-    let s = run_circuit(&mut split, 2, |_| {});
-    assert!(w.error.is_none() && s.error.is_none());
+    let (w, s) = whole_and_split(text);
     assert_eq!(s.subnetworks, 2, "{{a, oa}} and {{P, pq, film, w}}");
     let (tw, ts) = (
         w.series("w.temperature_k").unwrap(),
