@@ -105,15 +105,20 @@ pub trait OdeSystem {
     /// `|y_i|` in a datum-free way, for example an internal energy by `m c_p T`).
     fn error_scale(&self, y: &[f64], rtol: f64, scale: &mut [f64]);
     /// Map a change `dy` of the unknowns at `y` into the coordinates the error scale measures,
-    /// in place (default: the unknowns themselves). A liquid lump whose unknowns are its mass
-    /// and internal energy measures a change by the pressure and temperature change it makes:
-    /// a cooling lump's mass change that keeps its pressure is no error of the pressure.
-    fn error_coordinates(&self, _y: &[f64], _dy: &mut [f64]) {}
+    /// in place: the maps of [`OdeSystem::error_maps`] applied. A liquid lump whose unknowns
+    /// are its mass and internal energy measures a change by the pressure and temperature
+    /// change it makes: a cooling lump's mass change that keeps its pressure is no error of the
+    /// pressure.
+    fn error_coordinates(&self, y: &[f64], dy: &mut [f64]) {
+        let mut maps = Vec::new();
+        self.error_maps(y, &mut maps);
+        apply_maps(&maps, dy);
+    }
     /// The maps [`OdeSystem::error_coordinates`] applies at `y`, as (first unknown of the
     /// pair, 2×2 map) into `out` (default: none, the unknowns themselves). The integrator takes
     /// them once per Newton attempt and once per accepted step, where the norms of a step
     /// would otherwise each recompute them.
-    fn error_maps(&self, _y: &[f64], out: &mut Vec<(usize, [[f64; 2]; 2])>) {
+    fn error_maps(&self, _y: &[f64], out: &mut Vec<ErrorMap>) {
         out.clear();
     }
     /// Pairs of unknowns `(j, j + 1)` whose Jacobian is taken along their error coordinates
@@ -558,7 +563,7 @@ fn apply_maps(maps: &[ErrorMap], dy: &mut [f64]) {
 }
 
 /// One pair's error-coordinate map: its first unknown and the 2×2 map.
-type ErrorMap = (usize, [[f64; 2]; 2]);
+pub type ErrorMap = (usize, [[f64; 2]; 2]);
 
 /// The weighted RMS norm of a change `dy`, measured in the error coordinates of `maps`.
 fn change_norm(maps: &[ErrorMap], dy: &[f64], scale: &[f64], scratch: &mut Vec<f64>) -> f64 {

@@ -443,15 +443,7 @@ fn merge(c: &Circuit, labels: &[String], parts: Vec<RunResult>) -> RunResult {
         ledger.mass_in_kg += l.mass_in_kg;
         for e in &l.elements {
             match at.get(&e.name) {
-                Some(&k) => {
-                    let m = &mut elements[k];
-                    m.heat_in_j += e.heat_in_j;
-                    m.shaft_work_in_j += e.shaft_work_in_j;
-                    m.boundary_work_in_j += e.boundary_work_in_j;
-                    m.advected_energy_in_j += e.advected_energy_in_j;
-                    m.throughput_j += e.throughput_j;
-                    m.mass_in_kg += e.mass_in_kg;
-                }
+                Some(&k) => elements[k].add(e),
                 None => {
                     at.insert(e.name.clone(), elements.len());
                     elements.push(e.clone());
@@ -461,11 +453,6 @@ fn merge(c: &Circuit, labels: &[String], parts: Vec<RunResult>) -> RunResult {
     }
     elements.sort_by_key(|e| order.get(&e.name).copied().unwrap_or(usize::MAX));
     ledger.elements = elements;
-    ledger.energy_residual_relative = if ledger.throughput_j > 0.0 {
-        ledger.energy_residual_j.abs() / ledger.throughput_j
-    } else {
-        0.0
-    };
     ledger.mass_residual_relative = if ledger.mass_start_kg > 0.0 {
         (ledger.mass_end_kg - ledger.mass_start_kg - ledger.mass_in_kg).abs() / ledger.mass_start_kg
     } else {
@@ -501,13 +488,17 @@ fn merge(c: &Circuit, labels: &[String], parts: Vec<RunResult>) -> RunResult {
             ledger.external_energy_in_j = ext;
             ledger.throughput_j = thr;
             ledger.energy_residual_j = de - ext;
-            ledger.energy_residual_relative = if thr > 0.0 { (de - ext).abs() / thr } else { 0.0 };
             warnings.push(format!(
                 "a subnetwork failed: the energy totals are those at t = {} s, the last output all subnetworks reached; each element's ledger is its subnetwork's own at its end",
                 last[0]
             ));
         }
     }
+    ledger.energy_residual_relative = if ledger.throughput_j > 0.0 {
+        ledger.energy_residual_j.abs() / ledger.throughput_j
+    } else {
+        0.0
+    };
     warnings.extend(run::residual_warning(&ledger, c.run.residual_warning));
     RunResult {
         columns,

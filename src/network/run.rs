@@ -122,6 +122,18 @@ pub struct LedgerEntry {
     pub mass_in_kg: f64,
 }
 
+impl LedgerEntry {
+    /// Add another entry's terms (the same element booked by two runs).
+    pub(crate) fn add(&mut self, e: &LedgerEntry) {
+        self.heat_in_j += e.heat_in_j;
+        self.shaft_work_in_j += e.shaft_work_in_j;
+        self.boundary_work_in_j += e.boundary_work_in_j;
+        self.advected_energy_in_j += e.advected_energy_in_j;
+        self.throughput_j += e.throughput_j;
+        self.mass_in_kg += e.mass_in_kg;
+    }
+}
+
 /// The results of a run (complete, or up to the failure).
 #[derive(Debug, Clone)]
 pub struct RunResult {

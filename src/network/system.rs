@@ -1292,13 +1292,24 @@ impl System {
     /// signals (but controllers and thresholds, which may read states at breakpoints).
     /// Independent subnetworks may each hold a copy of them ([`super::partition`]).
     pub fn external_names(&self) -> Vec<&str> {
+        // a plenum whose through-flow a later-phase component reads (a correlation tie, a
+        // cooler) couples every path at it
+        let read_through: HashSet<usize> = self
+            .components
+            .iter()
+            .filter(|c| c.phase() > 1)
+            .flat_map(|c| c.ports())
+            .filter_map(|p| match p {
+                Port::Fluid(i) => Some(i),
+                Port::Thermal(_) => None,
+            })
+            .collect();
         let fluid = self
             .fluid_nodes
             .iter()
-            .zip(&self.fluid_external)
             .enumerate()
-            .filter(|(_, (_, &e))| e)
-            .map(|(i, (n, _))| (n.name.as_str(), i));
+            .filter(|(i, _)| self.fluid_external[*i] && !read_through.contains(i))
+            .map(|(_, n)| n.name.as_str());
         let thermal = self
             .thermal_nodes
             .iter()
@@ -1314,21 +1325,6 @@ impl System {
             .enumerate()
             .filter(|&(k, s)| self.time_only_signal[k] && self.n_signal_states[k] == 0 && !reads_states(s))
             .map(|(_, s)| s.name.as_str());
-        // a plenum whose through-flow a later-phase component reads (a correlation tie, a
-        // cooler) couples every path at it
-        let read_through: HashSet<usize> = self
-            .components
-            .iter()
-            .filter(|c| c.phase() > 1)
-            .flat_map(|c| c.ports())
-            .filter_map(|p| match p {
-                Port::Fluid(i) => Some(i),
-                Port::Thermal(_) => None,
-            })
-            .collect();
-        let fluid = fluid
-            .filter(move |(_, i)| !read_through.contains(i))
-            .map(|(n, _)| n);
         fluid.chain(thermal).chain(signals).collect()
     }
 
@@ -2589,16 +2585,6 @@ impl OdeSystem for System {
                 let s = node.first_state;
                 let t = c.temperature(y[s]);
                 scale[s] = c.at(t).abs() * (self.settings.atol_temperature_k + rtol * t.abs());
-            }
-        }
-    }
-    fn error_coordinates(&self, y: &[f64], dy: &mut [f64]) {
-        for (i, node) in self.fluid_nodes.iter().enumerate() {
-            let s = node.first_state;
-            if let Some(a) = self.error_map(i, y) {
-                let (dm, de) = (dy[s], dy[s + 1]);
-                dy[s] = a[0][0] * dm + a[0][1] * de;
-                dy[s + 1] = a[1][0] * dm + a[1][1] * de;
             }
         }
     }
