@@ -163,6 +163,96 @@ pub struct LinearLiquid {
     data: FluidData,
     /// Roelands pressure exponent z with p_r (Pa), for HLP32's μ(p) (PHYSICS.md 3).
     pressure_viscosity: Option<(f64, f64)>,
+    /// ln μ(T) at atmospheric pressure on a grid (see [`LnViscosityGrid`]).
+    viscosity_grid: Option<LnViscosityGrid>,
+}
+
+/// Roelands' reference viscosity μ_r (Pa s) of the pressure factor (PHYSICS.md 3).
+const ROELANDS_MU_R_PA_S: f64 = 6.31e-5;
+
+/// Largest relative error of [`LnViscosityGrid`] against the fluid table's own form, checked
+/// when the grid is built: far below the integrator's tolerances (rtol 1e-6 and up) and the
+/// property data's own uncertainty (percent), so the grid changes no result that matters.
+pub const VISCOSITY_GRID_RTOL: f64 = 1e-9;
+
+/// ln μ(T) of a fluid table at atmospheric pressure on a uniform temperature grid, interpolated
+/// by cubic Hermite polynomials through each grid point's value and slope (C¹, so Newton's
+/// finite-difference Jacobians see a smooth property). Why: the simulator asks for viscosities
+/// millions of times per run (every tube at each evaluation), and the table's forms cost two to
+/// three transcendental functions each (Walther's double exponential and logarithm, Roelands'
+/// power); the grid costs a polynomial and one exponential.
+///
+/// Built over the fluid's service range widened by [`Self::MARGIN_K`] each side (150-600 K
+/// without one), at the coarsest spacing from 1 K down whose error at every interval's
+/// quarter points and midpoint is below [`VISCOSITY_GRID_RTOL`]; none if even the finest
+/// fails. Outside the grid the table's own form serves.
+#[derive(Debug, Clone, PartialEq)]
+struct LnViscosityGrid {
+    t0_k: f64,
+    per_k: f64,
+    /// Per interval: ln μ at its start and the Horner coefficients in the fraction `s`.
+    coefficients: Vec<[f64; 4]>,
+}
+
+impl LnViscosityGrid {
+    const MARGIN_K: f64 = 60.0;
+
+    fn build(mu: impl Fn(f64) -> Option<f64>, range_k: Option<[f64; 2]>) -> Option<Self> {
+        let [lo, hi] = range_k.map_or([150.0, 600.0], |[a, b]| [a - Self::MARGIN_K, b + Self::MARGIN_K]);
+        let ln_mu = |t: f64| mu(t).filter(|m| *m > 0.0 && m.is_finite()).map(f64::ln);
+        for h in [1.0, 0.5, 0.25, 0.125] {
+            let n = ((hi - lo) / h).ceil() as usize;
+            // values and slopes (five-point central difference, δ = 0.01 K: truncation ~1e-14,
+            // round-off ~1e-13 of a slope of order 0.1 /K)
+            let mut pts = Vec::with_capacity(n + 1);
+            for i in 0..=n {
+                let t = lo + h * i as f64;
+                let d = 0.01;
+                let f = |x: f64| ln_mu(t + x);
+                let (Some(f0), Some(p1), Some(m1), Some(p2), Some(m2)) =
+                    (f(0.0), f(d), f(-d), f(2.0 * d), f(-2.0 * d))
+                else {
+                    return None;
+                };
+                let slope = (8.0 * (p1 - m1) - (p2 - m2)) / (12.0 * d);
+                pts.push([f0, h * slope]);
+            }
+            let coefficients: Vec<[f64; 4]> = pts
+                .windows(2)
+                .map(|w| {
+                    let ([f0, m0], [f1, m1]) = (w[0], w[1]);
+                    let d = f1 - f0;
+                    [f0, m0, 3.0 * d - 2.0 * m0 - m1, m0 + m1 - 2.0 * d]
+                })
+                .collect();
+            let grid = Self {
+                t0_k: lo,
+                per_k: 1.0 / h,
+                coefficients,
+            };
+            let worst = (0..n)
+                .flat_map(|i| [0.25, 0.5, 0.75].map(|s| lo + h * (i as f64 + s)))
+                .filter_map(|t| Some((grid.ln_mu(t)? - ln_mu(t)?).abs()))
+                .fold(0.0f64, f64::max);
+            // |Δ ln μ| is the relative error of μ to first order
+            if worst <= VISCOSITY_GRID_RTOL {
+                return Some(grid);
+            }
+        }
+        None
+    }
+
+    /// ln μ at `t_k`, if inside the grid.
+    fn ln_mu(&self, t_k: f64) -> Option<f64> {
+        let x = (t_k - self.t0_k) * self.per_k;
+        if !(x >= 0.0 && x < self.coefficients.len() as f64) {
+            return None;
+        }
+        let i = x as usize;
+        let s = x - i as f64;
+        let [c0, c1, c2, c3] = self.coefficients[i];
+        Some(c0 + s * (c1 + s * (c2 + s * c3)))
+    }
 }
 
 impl LinearLiquid {
@@ -193,6 +283,7 @@ impl LinearLiquid {
         let (c0, t_c, alpha) = data.specific_heat_parameters();
         // HLP32: z = 0.645 with p_r = 1.96e8 Pa (PHYSICS.md 3, α_p = 2e-8 1/Pa [A]).
         let pressure_viscosity = (name == "hlp32").then_some((0.645, 1.96e8));
+        let viscosity_grid = LnViscosityGrid::build(|t| data.viscosity(t), data.allowed_temperature_k());
         Ok(Self {
             name: name.to_string(),
             v0: 1.0 / rho0,
@@ -207,6 +298,7 @@ impl LinearLiquid {
             p_vapour,
             data,
             pressure_viscosity,
+            viscosity_grid,
         })
     }
 
@@ -257,11 +349,26 @@ impl Fluid for LinearLiquid {
         -self.v0 / self.k0
     }
     fn viscosity(&self, p: f64, t: f64) -> Option<f64> {
+        if let Some(ln_mu) = self.viscosity_grid.as_ref().and_then(|g| g.ln_mu(t)) {
+            return Some(match self.pressure_viscosity {
+                Some((z, pr)) => {
+                    // as below, with ln μ from the grid
+                    let pg = (p - self.p0).max(0.0);
+                    if pg == 0.0 {
+                        ln_mu.exp()
+                    } else {
+                        let ln_mu_r = ROELANDS_MU_R_PA_S.ln();
+                        (ln_mu_r + (ln_mu - ln_mu_r) * (1.0 + pg / pr).powf(z)).exp()
+                    }
+                }
+                None => ln_mu.exp(),
+            });
+        }
         let mu = self.data.viscosity(t)?;
         Some(match self.pressure_viscosity {
             // Roelands: ln(μ/μ_r) scales by (1 + p/p_r)^z (p gauge).
             Some((z, pr)) => {
-                let mu_r = 6.31e-5;
+                let mu_r = ROELANDS_MU_R_PA_S;
                 let pg = (p - self.p0).max(0.0);
                 if pg == 0.0 {
                     // (1 + 0)^z = 1: μ itself
@@ -339,6 +446,38 @@ mod tests {
         // V11 pressure factor at 300 bar: 1.79
         let r = f.viscosity(p0 + 3e7, t).unwrap() / f.viscosity(p0, t).unwrap();
         assert!((r - 1.79).abs() < 0.02, "{r}");
+    }
+
+    #[test]
+    fn viscosity_grid_matches_the_tables_own_form() {
+        // the grid against Fluid::viscosity (the table's closed form), at points off the grid
+        // (a spacing incommensurate with the grid) from below the service range to above it; the bound is the one
+        // the grid is built to (VISCOSITY_GRID_RTOL), so a wrong slope or coefficient fails
+        for (name, gridded) in [("hlp32", true), ("mil-prf-83282", true), ("mil-prf-5606", false)] {
+            let f = LinearLiquid::builtin(name).unwrap();
+            // the piecewise-Walther table of MIL-PRF-5606 has kinks at its points: no grid
+            assert_eq!(f.viscosity_grid.is_some(), gridded, "{name}");
+            let data = crate::fit::fluids::Fluid::builtin(name).unwrap();
+            let p0 = f.p0;
+            let mut worst = 0.0f64;
+            let mut t = 150.0;
+            while t < 560.0 {
+                let exact = data.viscosity(t).unwrap();
+                worst = worst.max((f.viscosity(p0, t).unwrap() / exact - 1.0).abs());
+                // the pressure factor on the grid's ln μ against the closed form's (hlp32)
+                let (hi, hi_exact) = (f.viscosity(p0 + 2.5e7, t).unwrap(), {
+                    let mut g = f.clone();
+                    g.viscosity_grid = None;
+                    g.viscosity(p0 + 2.5e7, t).unwrap()
+                });
+                worst = worst.max((hi / hi_exact - 1.0).abs());
+                t += 0.317;
+            }
+            assert!(
+                worst < 2.0 * VISCOSITY_GRID_RTOL,
+                "{name}: worst relative error {worst:e}"
+            );
+        }
     }
 
     #[test]

@@ -480,24 +480,10 @@ fn apply_breakpoints(sys: &mut System, t: f64, y: &[f64]) -> Result<(), SimError
 }
 
 fn event_values(sys: &System, t: f64, y: &[f64]) -> Result<Vec<Option<f64>>, SimError> {
-    if !sys
-        .signals
-        .iter()
-        .any(|s| matches!(s.kind, SignalKind::Threshold { .. } | SignalKind::Abs { .. }))
-    {
-        return Ok(vec![None; sys.signals.len()]);
-    }
-    let (fluid, thermal, signals) = sys.signal_snapshot(t, y).map_err(|e| SimError {
+    sys.event_functions(t, y).map_err(|e| SimError {
         time_s: t,
         message: e.message,
-    })?;
-    let ctx = SignalContext {
-        signals: &signals,
-        fluid: &fluid,
-        thermal: &thermal,
-        all: &sys.signals,
-    };
-    Ok(sys.signals.iter().map(|s| s.event_function(&ctx)).collect())
+    })
 }
 
 /// The tolerance within which two times near `t` are one (a breakpoint reached, a kink

@@ -205,7 +205,8 @@ impl StaticLu {
                 if xr != 0.0 {
                     let (a, b) = (l_ptr[r], l_ptr[r + 1]);
                     for (&i, &l) in l_rows[a..b].iter().zip(&l_vals[a..b]) {
-                        x[i] -= l * xr;
+                        // SAFETY: every row index of the factors is below n = x.len()
+                        unsafe { *x.get_unchecked_mut(i) -= l * xr };
                     }
                 }
             }
@@ -241,7 +242,9 @@ impl StaticLu {
             if zk != 0.0 {
                 let (lo, hi) = (l_ptr[k], l_ptr[k + 1]);
                 for (&i, &l) in l_rows[lo..hi].iter().zip(&l_vals[lo..hi]) {
-                    z[i] -= l * zk;
+                    // SAFETY: every row index of the factors is below n = z.len()
+                    // (`StaticLu::new` builds them from a pattern it checked)
+                    unsafe { *z.get_unchecked_mut(i) -= l * zk };
                 }
             }
         }
@@ -252,7 +255,8 @@ impl StaticLu {
             if xk != 0.0 {
                 let (lo, hi) = (u_ptr[k], u_ptr[k + 1]);
                 for (&i, &u) in u_rows[lo..hi].iter().zip(&u_vals[lo..hi]) {
-                    z[i] -= u * xk;
+                    // SAFETY: as above
+                    unsafe { *z.get_unchecked_mut(i) -= u * xk };
                 }
             }
         }

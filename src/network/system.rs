@@ -821,9 +821,14 @@ pub struct System {
     /// The quadrature each (element, category) lands in: its slot in `quad_map`, or the
     /// category's total after them.
     quad_slot: Vec<[usize; account::COUNT]>,
+    /// Elements whose every category lands in the totals (no slot of their own in
+    /// `quad_map`): their rows are summed without the slot lookup.
+    quad_totals_only: Vec<bool>,
     quad_scratch: Vec<f64>,
     n_signal_states: Vec<usize>,
     time_only_signal: Vec<bool>,
+    /// What the state-event functions read (see [`System::event_functions`]).
+    event_plan: EventPlan,
     phase_order: Vec<usize>,
     /// The components evaluated as [`HeatExchange`]s, ahead of the others.
     exchanges: Vec<ExchangeEntry>,
@@ -846,6 +851,20 @@ struct Scratch {
     /// iterations and the Jacobian's columns all evaluate at one time, and a CSV input's
     /// interpolation is a good part of an evaluation (the excavator reads 27 columns).
     time_signals_at: Option<f64>,
+    /// Per component, its outputs at a recorded evaluation.
+    outputs_by: Vec<Vec<f64>>,
+}
+
+/// What the state-event functions (thresholds, `|x|`) read: their signals and, recursively,
+/// the signals those read, in evaluation order (time-only ones first, as
+/// [`System::nodes_and_signals`] goes), and the nodes they measure. Built with the system.
+#[derive(Debug, Default)]
+struct EventPlan {
+    signals: Vec<usize>,
+    fluid: Vec<usize>,
+    thermal: Vec<usize>,
+    /// Whether any signal has an event function.
+    any: bool,
 }
 
 /// Who owns an unknown (for the element-wise Jacobian).
@@ -1118,6 +1137,8 @@ impl System {
             state_names: names,
             n_own: Vec::new(),
             quad_map: Vec::new(),
+            quad_totals_only: Vec::new(),
+            event_plan: EventPlan::default(),
             quad_slot: Vec::new(),
             quad_scratch: Vec::new(),
             n_signal_states: Vec::new(),
@@ -1152,6 +1173,7 @@ impl System {
             .iter()
             .map(|s| s.measured_ports().is_empty() && !s.depends_on_measure(&self.signals))
             .collect();
+        self.event_plan = self.event_plan();
         let nc = self.components.len();
         let mut map = Vec::new();
         for (k, c) in self.components.iter().enumerate() {
@@ -1195,6 +1217,11 @@ impl System {
         for (slot, &(e, a)) in map.iter().enumerate() {
             self.quad_slot[e][a] = slot;
         }
+        self.quad_totals_only = self
+            .quad_slot
+            .iter()
+            .map(|s| s.iter().all(|&q| q >= nm))
+            .collect();
         self.quad_map = map;
         let mut order: Vec<usize> = (0..nc).collect();
         order.sort_by_key(|&k| (self.components[k].phase(), k));
@@ -1689,6 +1716,111 @@ impl System {
         ))
     }
 
+    fn event_plan(&self) -> EventPlan {
+        let has_event = |s: &Signal| matches!(s.kind, SignalKind::Threshold { .. } | SignalKind::Abs { .. });
+        let mut needed = vec![false; self.signals.len()];
+        let mut stack: Vec<usize> = (0..self.signals.len())
+            .filter(|&k| has_event(&self.signals[k]))
+            .collect();
+        while let Some(k) = stack.pop() {
+            if k < needed.len() && !std::mem::replace(&mut needed[k], true) {
+                stack.extend(self.signals[k].inputs());
+            }
+        }
+        let (mut fluid, mut thermal) = (Vec::new(), Vec::new());
+        for k in (0..needed.len()).filter(|&k| needed[k]) {
+            for port in self.signals[k].measured_ports() {
+                match port {
+                    Port::Fluid(i) => fluid.push(i),
+                    Port::Thermal(j) => thermal.push(j),
+                }
+            }
+        }
+        for v in [&mut fluid, &mut thermal] {
+            v.sort_unstable();
+            v.dedup();
+        }
+        let order = |time_only: bool| {
+            (0..needed.len())
+                .filter(|&k| needed[k] && self.time_only_signal[k] == time_only)
+                .collect::<Vec<_>>()
+        };
+        EventPlan {
+            signals: [order(true), order(false)].concat(),
+            fluid,
+            thermal,
+            any: self.signals.iter().any(has_event),
+        }
+    }
+
+    /// The state-event function of every signal at `(t, y)` (`None` for a signal without
+    /// one): only the signals they read and the nodes those measure are evaluated, as
+    /// [`System::nodes_and_signals`] would evaluate them, in a scratch of their own (an
+    /// evaluation's caches and the inversion guesses are left as the last evaluation left
+    /// them). Called after every step, where a full node-and-signal pass was 2.4 % of the TVC
+    /// mission's instructions.
+    pub fn event_functions(&self, t: f64, y: &[f64]) -> Result<Vec<Option<f64>>, EvalError> {
+        let plan = &self.event_plan;
+        if !plan.any {
+            return Ok(vec![None; self.signals.len()]);
+        }
+        let t = self
+            .frozen_time
+            .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
+        let main = self.scratch.borrow();
+        // the last evaluation's values where the event inputs do not reach (never read: a
+        // signal reads only its inputs and measured nodes)
+        let (mut fluid, mut thermal, mut signals) =
+            (main.fluid.clone(), main.thermal.clone(), main.signals.clone());
+        drop(main);
+        fluid.resize(self.fluid_nodes.len(), FluidState::default());
+        thermal.resize(self.thermal_nodes.len(), 0.0);
+        signals.resize(self.signals.len(), 0.0);
+        let mut volumes = Vec::new();
+        if !plan.fluid.is_empty() {
+            // the time-only signals drive the volumes (as in nodes_and_signals, step 1)
+            for (k, s) in self.signals.iter().enumerate() {
+                if self.time_only_signal[k] {
+                    let first = self.signal_first_state[k];
+                    let ctx = SignalContext {
+                        signals: &signals,
+                        fluid: &fluid,
+                        thermal: &thermal,
+                        all: &self.signals,
+                    };
+                    signals[k] = s.value(t, &y[first..first + self.n_signal_states[k]], &ctx);
+                }
+            }
+            for &k in &self.volume_drivers {
+                self.components[k].drive_volumes(t, &signals, &self.signals, &mut volumes);
+            }
+            let guesses = self.guesses.borrow();
+            for &i in &plan.fluid {
+                fluid[i] = self.fluid_state(i, t, y, &signals, &volumes, guesses[i])?;
+            }
+        }
+        for &j in &plan.thermal {
+            thermal[j] = self.thermal_temperature(j, y, &signals);
+        }
+        for &k in &plan.signals {
+            let first = self.signal_first_state[k];
+            let ctx = SignalContext {
+                signals: &signals,
+                fluid: &fluid,
+                thermal: &thermal,
+                all: &self.signals,
+            };
+            signals[k] = self.signals[k].value(t, &y[first..first + self.n_signal_states[k]], &ctx);
+        }
+        let ctx = SignalContext {
+            signals: &signals,
+            fluid: &fluid,
+            thermal: &thermal,
+            all: &self.signals,
+        };
+        Ok(self.signals.iter().map(|s| s.event_function(&ctx)).collect())
+    }
+
     /// The names of the component outputs, `component.output`, in the order of
     /// [`Snapshot::outputs`].
     pub fn output_names(&self) -> Vec<String> {
@@ -1722,6 +1854,7 @@ impl System {
             thermal,
             signals,
             acc,
+            outputs_by,
             ..
         } = &mut *scratch;
         let nf = self.fluid_nodes.len();
@@ -1738,12 +1871,12 @@ impl System {
         acc.ledger.resize(self.n_elements(), [0.0; account::COUNT]);
         // 5. components
         let recording = snapshot.is_some();
-        // per-component outputs only where a snapshot records them
-        let mut outputs_by: Vec<Vec<f64>> = if recording {
-            vec![Vec::new(); self.components.len()]
-        } else {
-            Vec::new()
-        };
+        // per-component outputs only where a snapshot records them (the buffers kept from
+        // the last snapshot: a recorded row then allocates nothing per component)
+        if recording {
+            outputs_by.resize(self.components.len(), Vec::new());
+            outputs_by.iter_mut().for_each(Vec::clear);
+        }
         let resolution = self.resolution();
         // the two-port heat exchanges (conductors, radiation, fixed ties) in one loop: phase
         // 1, before every component that reads a net inflow; the bookkeeping of Ctx::heat
@@ -1839,12 +1972,27 @@ impl System {
         if let Some(q) = quad {
             // each (element, category) in its own slot, everything not mapped (internal
             // throughput, ...) in the per-category totals after them
+            // (the totals summed in registers, row by row in element order as a plain
+            // scatter would: the same sums, without a chain of stores into one slot)
             q.iter_mut().for_each(|x| *x = 0.0);
-            for (row, slots) in acc.ledger.iter().zip(&self.quad_slot) {
-                for (&v, &slot) in row.iter().zip(slots) {
-                    q[slot] += v;
+            let nm = self.quad_map.len();
+            let mut totals = [0.0; account::COUNT];
+            for ((row, slots), &plain) in acc.ledger.iter().zip(&self.quad_slot).zip(&self.quad_totals_only) {
+                if plain {
+                    for (s, &v) in totals.iter_mut().zip(row) {
+                        *s += v;
+                    }
+                } else {
+                    for ((s, &v), &slot) in totals.iter_mut().zip(row).zip(slots) {
+                        if slot >= nm {
+                            *s += v;
+                        } else {
+                            q[slot] += v;
+                        }
+                    }
                 }
             }
+            q[nm..].copy_from_slice(&totals);
         }
         if let Some(snap) = snapshot {
             snap.fluid = fluid.clone();
