@@ -12,6 +12,13 @@
 //!   `γ = (Re − 2300)/(1e4 − 2300)` (Gnielinski 1995).
 //! - Dittus–Boelter `Nu = 0.023 Re^0.8 Pr^n` as the alternative (Re ≥ 1e4, 0.6 ≤ Pr ≤ 160).
 
+/// `x^(2/3)` as `∛x²`: a cube root costs a third of a general power, and these correlations
+/// run at every evaluation of every duct tie and convection conductor (within 2 ulp of `powf`).
+pub fn pow_two_thirds(x: f64) -> f64 {
+    let c = x.cbrt();
+    c * c
+}
+
 /// Petukhov friction factor (Darcy), smooth tube.
 pub fn petukhov_friction_factor(re: f64) -> f64 {
     (0.790 * re.ln() - 1.64).powi(-2)
@@ -20,13 +27,13 @@ pub fn petukhov_friction_factor(re: f64) -> f64 {
 /// Gnielinski Nusselt number for a Darcy friction factor `f` (fully developed: `d_over_l = 0`).
 pub fn gnielinski_nusselt(re: f64, pr: f64, f: f64, d_over_l: f64) -> f64 {
     let f8 = f / 8.0;
-    f8 * (re - 1000.0) * pr / (1.0 + 12.7 * f8.sqrt() * (pr.powf(2.0 / 3.0) - 1.0))
-        * (1.0 + d_over_l.powf(2.0 / 3.0))
+    f8 * (re - 1000.0) * pr / (1.0 + 12.7 * f8.sqrt() * (pow_two_thirds(pr) - 1.0))
+        * (1.0 + pow_two_thirds(d_over_l))
 }
 
 /// Hausen laminar thermal-entry Nusselt number (uniform wall temperature), `gz = Re Pr D/L`.
 pub fn hausen_nusselt(gz: f64) -> f64 {
-    3.66 + 0.0668 * gz / (1.0 + 0.04 * gz.powf(2.0 / 3.0))
+    3.66 + 0.0668 * gz / (1.0 + 0.04 * pow_two_thirds(gz))
 }
 
 /// Dittus–Boelter, `n` = 0.4 when the fluid is heated, 0.3 when cooled.

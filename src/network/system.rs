@@ -315,6 +315,24 @@ impl CapacitanceTable {
         let i = self.t_index.segment(&self.t_k, t);
         self.e_j[i] + 0.5 * (self.c_j_per_k[i] + self.at(t)) * (t - self.t_k[i])
     }
+    /// T with stored energy E and C there: on a segment C(T)² = C_i² + 2 a (E − E_i), the
+    /// root [`CapacitanceTable::temperature`] takes anyway.
+    fn temperature_and_capacitance(&self, e: f64) -> (f64, f64) {
+        let n = self.t_k.len();
+        if e <= self.e_j[0] {
+            return (e / self.c_j_per_k[0], self.c_j_per_k[0]);
+        }
+        if e >= self.e_j[n - 1] {
+            let c = self.c_j_per_k[n - 1];
+            return (self.t_k[n - 1] + (e - self.e_j[n - 1]) / c, c);
+        }
+        let i = self.e_index.segment(&self.e_j, e);
+        let a = (self.c_j_per_k[i + 1] - self.c_j_per_k[i]) / (self.t_k[i + 1] - self.t_k[i]);
+        let b = self.c_j_per_k[i];
+        let de = e - self.e_j[i];
+        let root = (b * b + 2.0 * a * de).max(0.0).sqrt();
+        (self.t_k[i] + 2.0 * de / (b + root), root)
+    }
     fn temperature(&self, e: f64) -> f64 {
         let n = self.t_k.len();
         if e <= self.e_j[0] {
@@ -366,6 +384,14 @@ impl Capacitance {
         }
         let r = self.reference_k;
         self.c0_j_per_k * t + 0.5 * self.slope_j_per_k2 * ((t - r) * (t - r) - r * r)
+    }
+    /// T with stored energy E and C at that T (one table search for both).
+    pub fn temperature_and_capacitance(&self, e: f64) -> (f64, f64) {
+        if let Some(tab) = &self.table {
+            return tab.temperature_and_capacitance(e);
+        }
+        let t = self.temperature(e);
+        (t, self.at(t))
     }
     /// T with stored energy E.
     pub fn temperature(&self, e: f64) -> f64 {
@@ -821,9 +847,9 @@ pub struct System {
     /// The quadrature each (element, category) lands in: its slot in `quad_map`, or the
     /// category's total after them.
     quad_slot: Vec<[usize; account::COUNT]>,
-    /// Elements whose every category lands in the totals (no slot of their own in
-    /// `quad_map`): their rows are summed without the slot lookup.
-    quad_totals_only: Vec<bool>,
+    /// Per element and category, 1 where the entry lands in the category's total and 0
+    /// where it has a slot of its own in `quad_map` (the totals then sum whole rows).
+    quad_keep: Vec<[f64; account::COUNT]>,
     quad_scratch: Vec<f64>,
     n_signal_states: Vec<usize>,
     time_only_signal: Vec<bool>,
@@ -832,6 +858,9 @@ pub struct System {
     phase_order: Vec<usize>,
     /// The components evaluated as [`HeatExchange`]s, ahead of the others.
     exchanges: Vec<ExchangeEntry>,
+    /// Per component, its place in `exchanges` (the element-wise Jacobian's columns take
+    /// the same short way).
+    exchange_of: Vec<Option<usize>>,
     /// The other components, in phase order.
     general_order: Vec<usize>,
     /// The components that drive volumes ([`Component::drives_volumes`]).
@@ -1137,13 +1166,14 @@ impl System {
             state_names: names,
             n_own: Vec::new(),
             quad_map: Vec::new(),
-            quad_totals_only: Vec::new(),
+            quad_keep: Vec::new(),
             event_plan: EventPlan::default(),
             quad_slot: Vec::new(),
             quad_scratch: Vec::new(),
             n_signal_states: Vec::new(),
             time_only_signal: Vec::new(),
             phase_order: Vec::new(),
+            exchange_of: Vec::new(),
             exchanges: Vec::new(),
             general_order: Vec::new(),
             volume_drivers: Vec::new(),
@@ -1217,10 +1247,10 @@ impl System {
         for (slot, &(e, a)) in map.iter().enumerate() {
             self.quad_slot[e][a] = slot;
         }
-        self.quad_totals_only = self
+        self.quad_keep = self
             .quad_slot
             .iter()
-            .map(|s| s.iter().all(|&q| q >= nm))
+            .map(|s| s.map(|q| if q >= nm { 1.0 } else { 0.0 }))
             .collect();
         self.quad_map = map;
         let mut order: Vec<usize> = (0..nc).collect();
@@ -1247,6 +1277,10 @@ impl System {
         };
         let in_loop: HashSet<usize> = exchanges.iter().map(|e| e.component).collect();
         self.general_order = order.iter().copied().filter(|k| !in_loop.contains(k)).collect();
+        self.exchange_of = vec![None; nc];
+        for (x, e) in exchanges.iter().enumerate() {
+            self.exchange_of[e.component] = Some(x);
+        }
         self.exchanges = exchanges;
         self.phase_order = order;
         self.volume_drivers = (0..nc).filter(|&k| self.components[k].drives_volumes()).collect();
@@ -1972,25 +2006,19 @@ impl System {
         if let Some(q) = quad {
             // each (element, category) in its own slot, everything not mapped (internal
             // throughput, ...) in the per-category totals after them
-            // (the totals summed in registers, row by row in element order as a plain
-            // scatter would: the same sums, without a chain of stores into one slot)
+            // (the totals sum whole rows at a time, an entry with a slot of its own weighted
+            // by 0: in element order as a scatter through `quad_slot` would add them, the
+            // same sums but for the sign of an exact zero)
             q.iter_mut().for_each(|x| *x = 0.0);
             let nm = self.quad_map.len();
             let mut totals = [0.0; account::COUNT];
-            for ((row, slots), &plain) in acc.ledger.iter().zip(&self.quad_slot).zip(&self.quad_totals_only) {
-                if plain {
-                    for (s, &v) in totals.iter_mut().zip(row) {
-                        *s += v;
-                    }
-                } else {
-                    for ((s, &v), &slot) in totals.iter_mut().zip(row).zip(slots) {
-                        if slot >= nm {
-                            *s += v;
-                        } else {
-                            q[slot] += v;
-                        }
-                    }
+            for (row, keep) in acc.ledger.iter().zip(&self.quad_keep) {
+                for ((s, &v), &w) in totals.iter_mut().zip(row).zip(keep) {
+                    *s += v * w;
                 }
+            }
+            for (x, &(e, a)) in q.iter_mut().zip(&self.quad_map) {
+                *x += acc.ledger[e][a];
             }
             q[nm..].copy_from_slice(&totals);
         }
@@ -2144,6 +2172,44 @@ impl System {
         out: &mut [f64],
     ) -> Result<(), EvalError> {
         let plan = &self.columns;
+        if let Some(x) = self.exchange_of[k] {
+            // a heat exchange: the bookkeeping of the evaluation's exchange loop (Ctx::heat's),
+            // written straight into the contribution (zero mass and through-flow changes)
+            let x = &self.exchanges[x];
+            let ex = &x.exchange;
+            let ta = temperature_of(&cs.fluid, &cs.thermal, ex.a);
+            let tb = temperature_of(&cs.fluid, &cs.thermal, ex.b);
+            let q = ex.heat_w(ta, tb, &cs.signals);
+            let row = &mut cs.local.ledger[k];
+            *row = [0.0; account::COUNT];
+            if x.a_external {
+                row[account::HEAT] -= -q;
+            }
+            if x.b_external {
+                row[account::HEAT] -= q;
+            }
+            row[account::THROUGHPUT] += q.abs();
+            let into = |p: Port| {
+                let mut v = 0.0;
+                if ex.a == p {
+                    v += -q;
+                }
+                if ex.b == p {
+                    v += q;
+                }
+                v
+            };
+            let mut o = 0;
+            for &i in &plan.fluid_ports[k] {
+                out[o..o + 3].copy_from_slice(&[0.0, into(Port::Fluid(i)), 0.0]);
+                o += 3;
+            }
+            for &j in &plan.thermal_ports[k] {
+                out[o] = into(Port::Thermal(j));
+                o += 1;
+            }
+            return Ok(());
+        }
         let c = &self.components[k];
         let reads = c.net_inflow_reads();
         let local = &mut cs.local;
@@ -2970,8 +3036,8 @@ impl OdeSystem for System {
         for node in &self.thermal_nodes {
             if let ThermalKind::Diffusion(c) = &node.kind {
                 let s = node.first_state;
-                let t = c.temperature(y[s]);
-                scale[s] = c.at(t).abs() * (self.settings.atol_temperature_k + rtol * t.abs());
+                let (t, cap) = c.temperature_and_capacitance(y[s]);
+                scale[s] = cap.abs() * (self.settings.atol_temperature_k + rtol * t.abs());
             }
         }
     }
@@ -3232,6 +3298,16 @@ mod tests {
         for t in [40.0, 100.0, 133.3, 250.0, 277.7, 300.0, 420.0] {
             let back = tab.temperature(tab.energy(t));
             assert!((back - t).abs() < 1e-10, "T(E(T)) at {t}: {back}");
+            // the fused inversion: the same T and C(T) of the table's interpolation
+            for c in [&tab, &lin] {
+                let (tt, cap) = c.temperature_and_capacitance(c.energy(t));
+                assert!((tt - c.temperature(c.energy(t))).abs() < 1e-12 * t, "T at {t}");
+                assert!(
+                    (cap - c.at(tt)).abs() < 1e-10 * cap,
+                    "C at {t}: {cap} vs {}",
+                    c.at(tt)
+                );
+            }
         }
         assert!(CapacitanceTable::new(vec![1.0, 1.0], vec![1.0, 2.0]).is_err());
         assert!(CapacitanceTable::new(vec![1.0, 2.0], vec![1.0, 0.0]).is_err());

@@ -68,15 +68,30 @@ pub enum Surface {
     },
 }
 
+/// Churchill–Chu's `0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)`, with the powers as roots:
+/// `Ra^(1/6) = √∛Ra`, `x^(9/16) = √x · x^(1/16)` (four square roots), `z^(8/27) = (∛∛∛z)⁸`
+/// (within a few ulp of `powf`, at a fraction of its cost: free convection runs at every
+/// evaluation of every surface).
+fn churchill_chu_term(ra: f64, pr: f64, c: f64) -> f64 {
+    let x = c / pr;
+    let r2 = x.sqrt();
+    let r16 = r2.sqrt().sqrt().sqrt();
+    let z = 1.0 + r2 * r16;
+    let w = z.cbrt().cbrt().cbrt();
+    let w2 = w * w;
+    let w4 = w2 * w2;
+    0.387 * ra.cbrt().sqrt() / (w4 * w4)
+}
+
 /// Churchill–Chu horizontal cylinder Nusselt number.
 pub fn nu_horizontal_cylinder(ra: f64, pr: f64) -> f64 {
-    let x = 0.60 + 0.387 * ra.powf(1.0 / 6.0) / (1.0 + (0.559 / pr).powf(9.0 / 16.0)).powf(8.0 / 27.0);
+    let x = 0.60 + churchill_chu_term(ra, pr, 0.559);
     x * x
 }
 
 /// Churchill–Chu vertical plate Nusselt number.
 pub fn nu_vertical_plate(ra: f64, pr: f64) -> f64 {
-    let x = 0.825 + 0.387 * ra.powf(1.0 / 6.0) / (1.0 + (0.492 / pr).powf(9.0 / 16.0)).powf(8.0 / 27.0);
+    let x = 0.825 + churchill_chu_term(ra, pr, 0.492);
     x * x
 }
 
@@ -100,7 +115,7 @@ pub fn free_convection_h(surface: Surface, t_s: f64, t_inf: f64) -> f64 {
                 if ra <= 1e7 {
                     0.54 * ra.sqrt().sqrt()
                 } else {
-                    0.15 * ra.powf(1.0 / 3.0)
+                    0.15 * ra.cbrt()
                 }
             } else {
                 0.52 * ra.powf(0.2)
@@ -169,6 +184,26 @@ impl Component for Convection {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn roots_are_the_powers_to_round_off() {
+        // Churchill–Chu as written (powf) against the root forms, over the Ra and Pr of air
+        // and oil films; and x^(2/3) as a cube root squared
+        let written = |ra: f64, pr: f64, c: f64| {
+            0.387 * ra.powf(1.0 / 6.0) / (1.0 + (c / pr).powf(9.0 / 16.0)).powf(8.0 / 27.0)
+        };
+        for ra in [1e-2, 3.7, 1e4, 2.63e9 * 0.69, 1e13] {
+            for pr in [0.69, 0.72, 7.0, 400.0, 3e4] {
+                for c in [0.559, 0.492] {
+                    let (a, b) = (churchill_chu_term(ra, pr, c), written(ra, pr, c));
+                    assert!((a / b - 1.0).abs() < 1e-14, "Ra {ra}, Pr {pr}: {a} vs {b}");
+                }
+            }
+            // (2.0 / 3.0 is 2/3 - 3.7e-17, so powf itself is off by 3.7e-17 ln x: 1.1e-15 at 1e13)
+            let p = crate::correlations::pow_two_thirds(ra);
+            assert!((p / ra.powf(2.0 / 3.0) - 1.0).abs() < 4e-15, "{ra}");
+        }
+    }
 
     #[test]
     fn v8_churchill_chu_golden_values() {
