@@ -12,10 +12,35 @@
 //!   `γ = (Re − 2300)/(1e4 − 2300)` (Gnielinski 1995).
 //! - Dittus–Boelter `Nu = 0.023 Re^0.8 Pr^n` as the alternative (Re ≥ 1e4, 0.6 ≤ Pr ≤ 160).
 
-/// `x^(2/3)` as `∛x²`: a cube root costs a third of a general power, and these correlations
-/// run at every evaluation of every duct tie and convection conductor (within 2 ulp of `powf`).
+/// ∛x within 2 ulp, at about a fifth of the cost of `f64::cbrt`, which on this toolchain is
+/// compiler-builtins' correctly rounded software routine (about 150 instructions a call,
+/// more than glibc's `pow`); the film correlations take cube roots at every evaluation of
+/// every duct tie and free-convection surface. A guess from the exponent bits (within 3.2 %),
+/// three Halley steps (cubic convergence: 3e-5, 4e-14, round-off) and a Newton correction
+/// whose own rounding is a fraction of an ulp. Zero, infinities and NaN go to `f64::cbrt`.
+pub fn cbrt(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x.cbrt();
+    }
+    let a = x.abs();
+    // subnormals scaled by 2^54 (∛ by 2^18) so the bit guess sees a normal exponent
+    let (a, unscale) = if a < f64::MIN_POSITIVE {
+        (a * f64::from_bits(0x4350_0000_0000_0000), 1.0 / 262_144.0)
+    } else {
+        (a, 1.0)
+    };
+    let mut y = f64::from_bits(a.to_bits() / 3 + 0x2A9F_7893_782D_A1CE);
+    for _ in 0..3 {
+        let y3 = y * y * y;
+        y *= (y3 + 2.0 * a) / (2.0 * y3 + a);
+    }
+    y += (a / (y * y) - y) / 3.0;
+    (y * unscale).copysign(x)
+}
+
+/// `x^(2/3)` as `∛x²` (within 3 ulp of the exact power).
 pub fn pow_two_thirds(x: f64) -> f64 {
-    let c = x.cbrt();
+    let c = cbrt(x);
     c * c
 }
 
@@ -74,6 +99,33 @@ pub fn duct_nusselt(re: f64, pr: f64, d_over_l: f64) -> (f64, Regime) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The fast cube root against `f64::cbrt` (correctly rounded) to 2 ulp, over the whole
+    /// range of doubles (subnormals, huge values, negatives) and the special values.
+    #[test]
+    fn cbrt_is_the_cube_root_to_two_ulp() {
+        let mut rng = crate::rng::SplitMix64(11);
+        let mut worst = 0.0f64;
+        for k in 0..200_000 {
+            // log-uniform over 1e-320 .. 1e308, both signs
+            let x = 10f64.powf(-320.0 + 628.0 * rng.uniform()) * if k % 2 == 0 { 1.0 } else { -1.0 };
+            let (fast, exact) = (cbrt(x), x.cbrt());
+            let ulp = (exact.abs().next_up() - exact.abs()).max(f64::from_bits(1));
+            worst = worst.max((fast - exact).abs() / ulp);
+        }
+        assert!(worst <= 2.0, "worst error {worst} ulp");
+        for x in [1.0, 8.0, 27.0, -64.0, 1e-300, 3.0] {
+            assert!(
+                (cbrt(x) - x.cbrt()).abs() <= 2.0 * f64::EPSILON * x.cbrt().abs(),
+                "{x}"
+            );
+        }
+        assert_eq!(cbrt(0.0).to_bits(), 0.0f64.to_bits());
+        assert_eq!(cbrt(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(cbrt(f64::INFINITY), f64::INFINITY);
+        assert_eq!(cbrt(f64::NEG_INFINITY), f64::NEG_INFINITY);
+        assert!(cbrt(f64::NAN).is_nan());
+    }
 
     /// PHYSICS.md V8 (verified against the `ht` Python library): Gnielinski at Re 1e5, Pr 1.2,
     /// f_D 0.0185 = 254.626827; with the Petukhov f, 247.885996; Dittus–Boelter n = 0.4,

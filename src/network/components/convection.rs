@@ -15,6 +15,7 @@
 //! PHYSICS.md 6.5.
 
 use super::conductor::port_temperature;
+use crate::correlations::cbrt;
 use crate::network::bdf::EvalError;
 use crate::network::port::Port;
 use crate::network::signal::Source;
@@ -68,19 +69,11 @@ pub enum Surface {
     },
 }
 
-/// Churchill–Chu's `0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)`, with the powers as roots:
-/// `Ra^(1/6) = √∛Ra`, `x^(9/16) = √x · x^(1/16)` (four square roots), `z^(8/27) = (∛∛∛z)⁸`
-/// (within a few ulp of `powf`, at a fraction of its cost: free convection runs at every
-/// evaluation of every surface).
+/// Churchill–Chu's `0.387 Ra^(1/6) / [1 + (c/Pr)^(9/16)]^(8/27)`, as written. (Its powers as
+/// chains of roots, √∛Ra and nested square and cube roots, took fewer instructions but made
+/// the excavator's 45-minute cycle 10 % slower in wall time: the chained roots' latency.)
 fn churchill_chu_term(ra: f64, pr: f64, c: f64) -> f64 {
-    let x = c / pr;
-    let r2 = x.sqrt();
-    let r16 = r2.sqrt().sqrt().sqrt();
-    let z = 1.0 + r2 * r16;
-    let w = z.cbrt().cbrt().cbrt();
-    let w2 = w * w;
-    let w4 = w2 * w2;
-    0.387 * ra.cbrt().sqrt() / (w4 * w4)
+    0.387 * ra.powf(1.0 / 6.0) / (1.0 + (c / pr).powf(9.0 / 16.0)).powf(8.0 / 27.0)
 }
 
 /// Churchill–Chu horizontal cylinder Nusselt number.
@@ -115,7 +108,7 @@ pub fn free_convection_h(surface: Surface, t_s: f64, t_inf: f64) -> f64 {
                 if ra <= 1e7 {
                     0.54 * ra.sqrt().sqrt()
                 } else {
-                    0.15 * ra.cbrt()
+                    0.15 * cbrt(ra)
                 }
             } else {
                 0.52 * ra.powf(0.2)
@@ -186,22 +179,12 @@ mod tests {
     use super::*;
 
     #[test]
-    fn roots_are_the_powers_to_round_off() {
-        // Churchill–Chu as written (powf) against the root forms, over the Ra and Pr of air
-        // and oil films; and x^(2/3) as a cube root squared
-        let written = |ra: f64, pr: f64, c: f64| {
-            0.387 * ra.powf(1.0 / 6.0) / (1.0 + (c / pr).powf(9.0 / 16.0)).powf(8.0 / 27.0)
-        };
-        for ra in [1e-2, 3.7, 1e4, 2.63e9 * 0.69, 1e13] {
-            for pr in [0.69, 0.72, 7.0, 400.0, 3e4] {
-                for c in [0.559, 0.492] {
-                    let (a, b) = (churchill_chu_term(ra, pr, c), written(ra, pr, c));
-                    assert!((a / b - 1.0).abs() < 1e-14, "Ra {ra}, Pr {pr}: {a} vs {b}");
-                }
-            }
-            // (2.0 / 3.0 is 2/3 - 3.7e-17, so powf itself is off by 3.7e-17 ln x: 1.1e-15 at 1e13)
-            let p = crate::correlations::pow_two_thirds(ra);
-            assert!((p / ra.powf(2.0 / 3.0) - 1.0).abs() < 4e-15, "{ra}");
+    fn two_thirds_power_is_the_cube_root_squared() {
+        // x^(2/3) of the duct correlations as the fast cube root squared, against powf
+        // (2.0 / 3.0 is 2/3 - 3.7e-17, so powf itself is off by 3.7e-17 ln x: 1.1e-15 at 1e13)
+        for x in [1e-2, 0.69, 3.7, 1e4, 2.63e9 * 0.69, 1e13] {
+            let p = crate::correlations::pow_two_thirds(x);
+            assert!((p / x.powf(2.0 / 3.0) - 1.0).abs() < 4e-15, "{x}");
         }
     }
 

@@ -98,7 +98,7 @@ impl Tie {
                     let alpha = k / (st.rho * st.cp);
                     let ra = 9.80665 * beta * dt * l.powi(3) / (nu_k * alpha);
                     let h_nat = super::convection::nu_vertical_plate(ra, pr) * k / l;
-                    h = (h.powi(3) + h_nat.powi(3)).cbrt();
+                    h = crate::correlations::cbrt(h.powi(3) + h_nat.powi(3));
                 }
                 let ua = h * super::value(*wetted_area_m2, ctx.signals);
                 Ok(match series_conductance_w_per_k {
