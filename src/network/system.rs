@@ -1787,6 +1787,26 @@ impl System {
         }
     }
 
+    /// Signal `k`'s value at `(t, y)` with these node states and signal values.
+    fn signal_value(
+        &self,
+        k: usize,
+        t: f64,
+        y: &[f64],
+        signals: &[f64],
+        fluid: &[FluidState],
+        thermal: &[f64],
+    ) -> f64 {
+        let first = self.signal_first_state[k];
+        let ctx = SignalContext {
+            signals,
+            fluid,
+            thermal,
+            all: &self.signals,
+        };
+        self.signals[k].value(t, &y[first..first + self.n_signal_states[k]], &ctx)
+    }
+
     /// The state-event function of every signal at `(t, y)` (`None` for a signal without
     /// one): only the signals they read and the nodes those measure are evaluated, as
     /// [`System::nodes_and_signals`] would evaluate them, in a scratch of their own (an
@@ -1813,17 +1833,8 @@ impl System {
         let mut volumes = Vec::new();
         if !plan.fluid.is_empty() {
             // the time-only signals drive the volumes (as in nodes_and_signals, step 1)
-            for (k, s) in self.signals.iter().enumerate() {
-                if self.time_only_signal[k] {
-                    let first = self.signal_first_state[k];
-                    let ctx = SignalContext {
-                        signals: &signals,
-                        fluid: &fluid,
-                        thermal: &thermal,
-                        all: &self.signals,
-                    };
-                    signals[k] = s.value(t, &y[first..first + self.n_signal_states[k]], &ctx);
-                }
+            for k in (0..self.signals.len()).filter(|&k| self.time_only_signal[k]) {
+                signals[k] = self.signal_value(k, t, y, &signals, &fluid, &thermal);
             }
             for &k in &self.volume_drivers {
                 self.components[k].drive_volumes(t, &signals, &self.signals, &mut volumes);
@@ -1837,14 +1848,7 @@ impl System {
             thermal[j] = self.thermal_temperature(j, y, &signals);
         }
         for &k in &plan.signals {
-            let first = self.signal_first_state[k];
-            let ctx = SignalContext {
-                signals: &signals,
-                fluid: &fluid,
-                thermal: &thermal,
-                all: &self.signals,
-            };
-            signals[k] = self.signals[k].value(t, &y[first..first + self.n_signal_states[k]], &ctx);
+            signals[k] = self.signal_value(k, t, y, &signals, &fluid, &thermal);
         }
         let ctx = SignalContext {
             signals: &signals,
