@@ -12,9 +12,10 @@
 //!   `γ = (Re − 2300)/(1e4 − 2300)` (Gnielinski 1995).
 //! - Dittus–Boelter `Nu = 0.023 Re^0.8 Pr^n` as the alternative (Re ≥ 1e4, 0.6 ≤ Pr ≤ 160).
 
-/// ∛x within 2 ulp, at about a fifth of the cost of `f64::cbrt`, which on this toolchain is
-/// compiler-builtins' correctly rounded software routine (about 150 instructions a call,
-/// more than glibc's `pow`); the film correlations take cube roots at every evaluation of
+/// ∛x within 2 ulp (1 ulp measured by the test below) in about 25 floating-point operations,
+/// against `f64::cbrt`, which on this toolchain is compiler-builtins' correctly rounded
+/// software routine (about 150 instructions a call in callgrind, more than glibc's `pow`);
+/// the film correlations take cube roots at every evaluation of
 /// every duct tie and free-convection surface. A guess from the exponent bits (within 3.2 %),
 /// three Halley steps (cubic convergence: 3e-5, 4e-14, round-off) and a Newton correction
 /// whose own rounding is a fraction of an ulp. Zero, infinities and NaN go to `f64::cbrt`.
@@ -38,7 +39,7 @@ pub fn cbrt(x: f64) -> f64 {
     (y * unscale).copysign(x)
 }
 
-/// `x^(2/3)` as `∛x²` (within 3 ulp of the exact power).
+/// `x^(2/3)` as `∛x²` (within 4e-15 of `powf`, tested in the convection tests).
 pub fn pow_two_thirds(x: f64) -> f64 {
     let c = cbrt(x);
     c * c

@@ -317,6 +317,14 @@ impl LinearLiquid {
         self
     }
 
+    /// Roelands' pressure factor `(1 + p_g/p_r)^z` on ln(μ/μ_r) at gauge pressure p_g > 0, for
+    /// a fluid that has one (`None` at or below atmospheric pressure, where it is 1).
+    fn pressure_viscosity_factor(&self, p: f64) -> Option<f64> {
+        let (z, pr) = self.pressure_viscosity?;
+        let pg = (p - self.p0).max(0.0);
+        (pg > 0.0).then(|| (1.0 + pg / pr).powf(z))
+    }
+
     fn cp_integral(&self, t: f64) -> f64 {
         let a = |x: f64| self.c0 * x + 0.5 * self.alpha * (x - self.t_c) * (x - self.t_c);
         a(t) - a(self.t0)
@@ -349,36 +357,15 @@ impl Fluid for LinearLiquid {
         -self.v0 / self.k0
     }
     fn viscosity(&self, p: f64, t: f64) -> Option<f64> {
+        // Roelands: ln(μ/μ_r) scales by (1 + p/p_r)^z (p gauge)
+        let factor = self.pressure_viscosity_factor(p);
         if let Some(ln_mu) = self.viscosity_grid.as_ref().and_then(|g| g.ln_mu(t)) {
-            return Some(match self.pressure_viscosity {
-                Some((z, pr)) => {
-                    // as below, with ln μ from the grid
-                    let pg = (p - self.p0).max(0.0);
-                    if pg == 0.0 {
-                        ln_mu.exp()
-                    } else {
-                        let ln_mu_r = ROELANDS_MU_R_PA_S.ln();
-                        (ln_mu_r + (ln_mu - ln_mu_r) * (1.0 + pg / pr).powf(z)).exp()
-                    }
-                }
-                None => ln_mu.exp(),
-            });
+            let ln_mu_r = ROELANDS_MU_R_PA_S.ln();
+            return Some(factor.map_or(ln_mu, |f| ln_mu_r + (ln_mu - ln_mu_r) * f).exp());
         }
         let mu = self.data.viscosity(t)?;
-        Some(match self.pressure_viscosity {
-            // Roelands: ln(μ/μ_r) scales by (1 + p/p_r)^z (p gauge).
-            Some((z, pr)) => {
-                let mu_r = ROELANDS_MU_R_PA_S;
-                let pg = (p - self.p0).max(0.0);
-                if pg == 0.0 {
-                    // (1 + 0)^z = 1: μ itself
-                    mu
-                } else {
-                    mu_r * ((mu / mu_r).ln() * (1.0 + pg / pr).powf(z)).exp()
-                }
-            }
-            None => mu,
-        })
+        let mu_r = ROELANDS_MU_R_PA_S;
+        Some(factor.map_or(mu, |f| mu_r * ((mu / mu_r).ln() * f).exp()))
     }
     fn conductivity(&self, t: f64) -> Option<f64> {
         self.data.conductivity(t)

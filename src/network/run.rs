@@ -536,21 +536,16 @@ impl TimeKinks {
     fn new(sys: &System) -> TimeKinks {
         let on = std::env::var("LUMPKIT_PREDICT_KINKS").map_or(true, |v| v != "0");
         let time_fn = sys.time_functions();
-        let mut abs = Vec::new();
-        let mut in_chain = vec![false; sys.signals.len()];
-        for (k, s) in sys.signals.iter().enumerate() {
-            if let SignalKind::Abs { input } = s.kind {
-                if on && time_fn[input] {
-                    abs.push((k, input));
-                    let mut stack = vec![input];
-                    while let Some(i) = stack.pop() {
-                        if !std::mem::replace(&mut in_chain[i], true) {
-                            stack.extend(sys.signals[i].inputs());
-                        }
-                    }
-                }
-            }
-        }
+        let abs: Vec<(usize, usize)> = sys
+            .signals
+            .iter()
+            .enumerate()
+            .filter_map(|(k, s)| match s.kind {
+                SignalKind::Abs { input } if on && time_fn[input] => Some((k, input)),
+                _ => None,
+            })
+            .collect();
+        let in_chain = sys.signal_closure(abs.iter().map(|&(_, input)| input));
         let chain = (0..sys.signals.len()).filter(|&i| in_chain[i]).collect();
         TimeKinks {
             first_step_s: vec![None; abs.len()],

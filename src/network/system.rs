@@ -315,8 +315,9 @@ impl CapacitanceTable {
         let i = self.t_index.segment(&self.t_k, t);
         self.e_j[i] + 0.5 * (self.c_j_per_k[i] + self.at(t)) * (t - self.t_k[i])
     }
-    /// T with stored energy E and C there: on a segment C(T)² = C_i² + 2 a (E − E_i), the
-    /// root [`CapacitanceTable::temperature`] takes anyway.
+    /// T with stored energy E, and C at that T: on a segment `E − E_i = C_i x + a x²/2` with
+    /// `a = dC/dT` (the stable root), and `C(T)² = C_i² + 2 a (E − E_i)` is the square root
+    /// the root takes.
     fn temperature_and_capacitance(&self, e: f64) -> (f64, f64) {
         let n = self.t_k.len();
         if e <= self.e_j[0] {
@@ -334,20 +335,7 @@ impl CapacitanceTable {
         (self.t_k[i] + 2.0 * de / (b + root), root)
     }
     fn temperature(&self, e: f64) -> f64 {
-        let n = self.t_k.len();
-        if e <= self.e_j[0] {
-            return e / self.c_j_per_k[0];
-        }
-        if e >= self.e_j[n - 1] {
-            return self.t_k[n - 1] + (e - self.e_j[n - 1]) / self.c_j_per_k[n - 1];
-        }
-        let i = self.e_index.segment(&self.e_j, e);
-        // E − E_i = C_i x + a x²/2 with a = dC/dT on the segment: the stable root
-        let a = (self.c_j_per_k[i + 1] - self.c_j_per_k[i]) / (self.t_k[i + 1] - self.t_k[i]);
-        let b = self.c_j_per_k[i];
-        let de = e - self.e_j[i];
-        let disc = (b * b + 2.0 * a * de).max(0.0);
-        self.t_k[i] + 2.0 * de / (b + disc.sqrt())
+        self.temperature_and_capacitance(e).0
     }
 }
 
@@ -789,6 +777,32 @@ struct ExchangeEntry {
     b_external: bool,
 }
 
+impl ExchangeEntry {
+    /// Heat from port a to port b (W) at these node states.
+    #[inline]
+    fn heat_w(&self, fluid: &[FluidState], thermal: &[f64], signals: &[f64]) -> f64 {
+        let ex = &self.exchange;
+        ex.heat_w(
+            temperature_of(fluid, thermal, ex.a),
+            temperature_of(fluid, thermal, ex.b),
+            signals,
+        )
+    }
+
+    /// [`Ctx::heat`]'s ledger bookkeeping of the heat `q` in the element's row: the heat that
+    /// crosses an outside port, and the throughput.
+    #[inline]
+    fn book(&self, row: &mut [f64; account::COUNT], q: f64) {
+        if self.a_external {
+            row[account::HEAT] -= -q;
+        }
+        if self.b_external {
+            row[account::HEAT] -= q;
+        }
+        row[account::THROUGHPUT] += q.abs();
+    }
+}
+
 /// `LUMPKIT_EXCHANGE_LOOP=0`: every component through its own `eval` (for comparison).
 fn exchange_loop() -> bool {
     static D: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
@@ -987,10 +1001,6 @@ fn ledger_change(
         }
     }
 }
-
-/// Fluid node states, thermal node temperatures (K) and signal values: what
-/// [`System::signal_snapshot`] returns.
-pub type SignalSnapshot = (Vec<FluidState>, Vec<f64>, Vec<f64>);
 
 /// Everything one evaluation computed (for outputs and checks).
 #[derive(Debug, Clone, Default)]
@@ -1735,32 +1745,22 @@ impl System {
         Ok(())
     }
 
-    /// Node states and signal values at `(t, y)` without the components (an event function's
-    /// inputs: much cheaper than a full evaluation where flows solve their own Newton loops).
-    pub fn signal_snapshot(&self, t: f64, y: &[f64]) -> Result<SignalSnapshot, EvalError> {
-        let t = self
-            .frozen_time
-            .unwrap_or_else(|| left_of_segment_end(t, self.segment_end_s));
-        let mut scratch = self.scratch.borrow_mut();
-        self.nodes_and_signals(t, y, &mut scratch)?;
-        Ok((
-            scratch.fluid.clone(),
-            scratch.thermal.clone(),
-            scratch.signals.clone(),
-        ))
+    /// The signals `seeds` and, recursively, the signals they read ([`Signal::inputs`]), as a
+    /// mask over the signals.
+    pub fn signal_closure(&self, seeds: impl IntoIterator<Item = usize>) -> Vec<bool> {
+        let mut reached = vec![false; self.signals.len()];
+        let mut stack: Vec<usize> = seeds.into_iter().collect();
+        while let Some(k) = stack.pop() {
+            if k < reached.len() && !std::mem::replace(&mut reached[k], true) {
+                stack.extend(self.signals[k].inputs());
+            }
+        }
+        reached
     }
 
     fn event_plan(&self) -> EventPlan {
         let has_event = |s: &Signal| matches!(s.kind, SignalKind::Threshold { .. } | SignalKind::Abs { .. });
-        let mut needed = vec![false; self.signals.len()];
-        let mut stack: Vec<usize> = (0..self.signals.len())
-            .filter(|&k| has_event(&self.signals[k]))
-            .collect();
-        while let Some(k) = stack.pop() {
-            if k < needed.len() && !std::mem::replace(&mut needed[k], true) {
-                stack.extend(self.signals[k].inputs());
-            }
-        }
+        let needed = self.signal_closure((0..self.signals.len()).filter(|&k| has_event(&self.signals[k])));
         let (mut fluid, mut thermal) = (Vec::new(), Vec::new());
         for k in (0..needed.len()).filter(|&k| needed[k]) {
             for port in self.signals[k].measured_ports() {
@@ -1923,25 +1923,16 @@ impl System {
             let (energy, heat, ledger) = (&mut acc.energy[..], &mut acc.heat[..], &mut acc.ledger[..]);
             for x in &self.exchanges {
                 let ex = &x.exchange;
-                let ta = temperature_of(fluid, thermal, ex.a);
-                let tb = temperature_of(fluid, thermal, ex.b);
-                let q = ex.heat_w(ta, tb, signals);
-                let row = &mut ledger[x.component];
+                let q = x.heat_w(fluid, thermal, signals);
                 match ex.a {
                     Port::Fluid(i) => energy[i] += -q,
                     Port::Thermal(j) => heat[j] += -q,
-                }
-                if x.a_external {
-                    row[account::HEAT] -= -q;
                 }
                 match ex.b {
                     Port::Fluid(i) => energy[i] += q,
                     Port::Thermal(j) => heat[j] += q,
                 }
-                if x.b_external {
-                    row[account::HEAT] -= q;
-                }
-                row[account::THROUGHPUT] += q.abs();
+                x.book(&mut ledger[x.component], q);
                 if recording {
                     outputs_by[x.component].push(q);
                     if ex.records_conductance {
@@ -2181,18 +2172,9 @@ impl System {
             // written straight into the contribution (zero mass and through-flow changes)
             let x = &self.exchanges[x];
             let ex = &x.exchange;
-            let ta = temperature_of(&cs.fluid, &cs.thermal, ex.a);
-            let tb = temperature_of(&cs.fluid, &cs.thermal, ex.b);
-            let q = ex.heat_w(ta, tb, &cs.signals);
-            let row = &mut cs.local.ledger[k];
-            *row = [0.0; account::COUNT];
-            if x.a_external {
-                row[account::HEAT] -= -q;
-            }
-            if x.b_external {
-                row[account::HEAT] -= q;
-            }
-            row[account::THROUGHPUT] += q.abs();
+            let q = x.heat_w(&cs.fluid, &cs.thermal, &cs.signals);
+            cs.local.ledger[k] = [0.0; account::COUNT];
+            x.book(&mut cs.local.ledger[k], q);
             let into = |p: Port| {
                 let mut v = 0.0;
                 if ex.a == p {
