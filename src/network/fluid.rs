@@ -110,6 +110,14 @@ pub trait Fluid: Send + Sync + std::fmt::Debug {
         None
     }
 
+    /// The temperature at pressure `p` where the internal energy per unit volume `u/v` is
+    /// `e_v` (J/m³: an imposed-pressure lump's energy over its volume), by Newton from `guess`
+    /// (300 K if it is not positive). `None` if it does not converge or the state has no
+    /// positive `d(u/v)/dT`.
+    fn temperature_from_volumetric_energy(&self, p: f64, e_v: f64, guess: f64) -> Option<f64> {
+        generic_volumetric_temperature(self, p, e_v, guess)
+    }
+
     /// The temperature with enthalpy `h` at pressure `p`, by Newton from `guess`.
     fn temperature_from_enthalpy(&self, p: f64, h: f64, guess: f64) -> Option<f64> {
         let mut t = guess;
@@ -331,6 +339,29 @@ impl LinearLiquid {
     }
 }
 
+/// [`Fluid::temperature_from_volumetric_energy`] by Newton from `guess` on any fluid's
+/// property formulas (the trait's default, and the fallback of closed forms).
+fn generic_volumetric_temperature<F: Fluid + ?Sized>(fluid: &F, p: f64, e_v: f64, guess: f64) -> Option<f64> {
+    let mut t = if guess > 0.0 { guess } else { 300.0 };
+    for _ in 0..40 {
+        let v = fluid.specific_volume(p, t);
+        let u = fluid.internal_energy(p, t);
+        let vt = fluid.volume_temperature_derivative(p, t);
+        let ut = fluid.specific_heat(p, t) - p * vt;
+        let f = u / v - e_v;
+        let df = (ut * v - u * vt) / (v * v);
+        if !(df > 0.0) || !f.is_finite() {
+            return None;
+        }
+        let dt = (f / df).clamp(-50.0, 50.0);
+        t -= dt;
+        if dt.abs() < 1e-12 * t.abs() {
+            return (t > 0.0).then_some(t);
+        }
+    }
+    None
+}
+
 impl Fluid for LinearLiquid {
     fn name(&self) -> &str {
         &self.name
@@ -375,6 +406,43 @@ impl Fluid for LinearLiquid {
     }
     fn enthalpy_datum(&self) -> f64 {
         self.h0
+    }
+
+    fn temperature_from_volumetric_energy(&self, p: f64, e_v: f64, _guess: f64) -> Option<f64> {
+        // at fixed p, v = A + B T is linear and h = H + c0 T + α (T − T_c)²/2 quadratic in T,
+        // so the residual r(T) = u − e_v v = h − (p + e_v) v is a quadratic q T² + l T + c:
+        // its root in closed form (the stable one of the pair), as in
+        // `state_from_volume_energy`. r' = l + 2 q T = c_p − (p + e_v) v_T is v d(u/v)/dT,
+        // positive at a liquid state. It replaced the trait's Newton iteration here (1.6
+        // passes of five property formulas per lump and evaluation).
+        let dp = p - self.p0;
+        let b = self.v0 * self.beta0;
+        let a = self.v0 * (1.0 - self.beta0 * self.t0 - dp / self.k0);
+        let w = p + e_v;
+        // h = h_p + cp_integral(T), cp_integral(T) = c0 T + α (T − T_c)²/2 − cp_integral(T0)
+        let h_p = self.h0 + self.v0 * ((1.0 - self.beta0 * self.t0) * dp - dp * dp / (2.0 * self.k0))
+            - (self.c0 * self.t0 + 0.5 * self.alpha * (self.t0 - self.t_c).powi(2));
+        let q = 0.5 * self.alpha;
+        let l = self.c0 - self.alpha * self.t_c - w * b;
+        let c = h_p + 0.5 * self.alpha * self.t_c * self.t_c - w * a;
+        let disc = l * l - 4.0 * q * c;
+        if !(disc >= 0.0) {
+            return None;
+        }
+        // the root where r' = √disc > 0, in the form without cancellation: l + √disc for
+        // l > 0 (the usual case: c_p extrapolated to 0 K outweighs (p + e_v) v_T), −l + √disc
+        // otherwise (an enthalpy datum of millions of J/kg), which needs q > 0
+        let t = if l > 0.0 {
+            -2.0 * c / (l + disc.sqrt())
+        } else if q > 0.0 {
+            (disc.sqrt() - l) / (2.0 * q)
+        } else {
+            return None;
+        };
+        if !(t > 0.0) || !t.is_finite() || !(l + 2.0 * q * t > 0.0) {
+            return None;
+        }
+        Some(t)
     }
 
     fn state_from_volume_energy(&self, v: f64, u: f64, _guess: (f64, f64)) -> Option<(f64, f64)> {
@@ -488,8 +556,41 @@ mod tests {
                     (g.1 - t1).abs() < 1e-11 && (g.0 - p1).abs() < 1e-4,
                     "{name}: {g:?} {p1} {t1}"
                 );
+                // at an imposed pressure, from the energy per unit volume: the closed form
+                // round-trips, and agrees with the trait's Newton iteration (1e-12 relative)
+                let e_v = u / v;
+                let t2 = f.temperature_from_volumetric_energy(p, e_v, 300.0).unwrap();
+                assert!((t2 - t).abs() < 1e-10, "{name}: {t2} against {t}");
+                let g2 = generic_volumetric_temperature(&f, p, e_v, t + 5.0).unwrap();
+                assert!((g2 - t2).abs() < 1e-10, "{name}: Newton {g2} against {t2}");
             }
         }
+    }
+
+    #[test]
+    fn volumetric_inversion_takes_the_stable_root_under_a_large_enthalpy_datum() {
+        // r(T) = q T² + l T + c with l < 0 (an enthalpy datum of millions of J/kg makes
+        // (p + e_v) v_T outweigh c_p at 0 K) while r' > 0 at the state: the other form of the
+        // same root, against the trait's Newton iteration
+        let (p, t) = (2e7, 330.0);
+        let base = LinearLiquid::builtin("hlp32").unwrap();
+        // l is affine in the datum, dl/dh0 = −v_T/v: the datum that puts l at −α T/2
+        let l_of = |f: &LinearLiquid| {
+            let e_v = f.internal_energy(p, t) / f.specific_volume(p, t);
+            f.c0 - f.alpha * f.t_c - (p + e_v) * f.v0 * f.beta0
+        };
+        let h0 = (l_of(&base) + 0.5 * base.alpha * t) * base.specific_volume(p, t) / (base.v0 * base.beta0);
+        let f = base.with_enthalpy_datum(h0);
+        assert!(
+            l_of(&f) < 0.0,
+            "the case must take the second form: l = {}",
+            l_of(&f)
+        );
+        let e_v = f.internal_energy(p, t) / f.specific_volume(p, t);
+        let t1 = f.temperature_from_volumetric_energy(p, e_v, 300.0).unwrap();
+        assert!((t1 - t).abs() < 1e-8, "{t1}");
+        let g = generic_volumetric_temperature(&f, p, e_v, t + 0.5).unwrap();
+        assert!((g - t1).abs() < 1e-8, "Newton {g} against {t1}");
     }
 
     impl dyn Fluid {

@@ -894,6 +894,10 @@ struct Scratch {
     /// iterations and the Jacobian's columns all evaluate at one time, and a CSV input's
     /// interpolation is a good part of an evaluation (the excavator reads 27 columns).
     time_signals_at: Option<f64>,
+    /// dp/dt of the imposed-pressure signals at `time_signals_at` (a cubic CSV input's slope
+    /// is a table search and a Hermite derivative; the excavator's 60 imposed lumps read 9
+    /// signals), indexed by signal; the other entries are never read.
+    slopes: Vec<f64>,
     /// Per component, its outputs at a recorded evaluation.
     outputs_by: Vec<Vec<f64>>,
 }
@@ -957,6 +961,8 @@ struct ColumnScratch {
     base_fluid: Vec<FluidState>,
     base_thermal: Vec<f64>,
     base_signals: Vec<f64>,
+    /// The base point's imposed-pressure slopes ([`Scratch::slopes`]).
+    slopes: Vec<f64>,
     volumes: Vec<(usize, f64, f64)>,
     /// Net inflows at the base point, per node.
     mass: Vec<f64>,
@@ -1682,11 +1688,13 @@ impl System {
             signals,
             volumes,
             time_signals_at,
+            slopes,
             ..
         } = scratch;
         fluid.resize(nf, FluidState::default());
         thermal.resize(nt, 0.0);
         signals.resize(self.signals.len(), 0.0);
+        slopes.resize(self.signals.len(), 0.0);
         // 1. time-only signals (all signals see measured ports only after node properties);
         // stateless ones are kept from the last evaluation at the same time
         let cached = *time_signals_at == Some(t);
@@ -1706,6 +1714,9 @@ impl System {
                 );
             }
         }
+        if !cached {
+            self.pressure_slopes(t, 0..nf, slopes);
+        }
         *time_signals_at = Some(t);
         // 2. driven volumes
         volumes.clear();
@@ -1715,7 +1726,7 @@ impl System {
         // 3. node properties
         let mut guesses = self.guesses.borrow_mut();
         for i in 0..nf {
-            let st = self.fluid_state(i, t, y, signals, volumes, guesses[i])?;
+            let st = self.fluid_state(i, y, signals, slopes, volumes, guesses[i])?;
             guesses[i] = (st.p, st.t);
             self.last_mass.borrow_mut()[i] = st.mass;
             fluid[i] = st;
@@ -1743,6 +1754,16 @@ impl System {
             );
         }
         Ok(())
+    }
+
+    /// dp/dt at `t` of the pressure signals of the imposed-pressure lumps among `nodes`, into
+    /// `slopes` (indexed by signal, as long as the signals).
+    fn pressure_slopes(&self, t: f64, nodes: impl IntoIterator<Item = usize>, slopes: &mut [f64]) {
+        for i in nodes {
+            if let FluidKind::Imposed { pressure, .. } = self.fluid_nodes[i].kind {
+                slopes[pressure] = self.signals[pressure].slope(t, &self.signals);
+            }
+        }
     }
 
     /// The signals `seeds` and, recursively, the signals they read ([`Signal::inputs`]), as a
@@ -1839,9 +1860,11 @@ impl System {
             for &k in &self.volume_drivers {
                 self.components[k].drive_volumes(t, &signals, &self.signals, &mut volumes);
             }
+            let mut slopes = vec![0.0; self.signals.len()];
+            self.pressure_slopes(t, plan.fluid.iter().copied(), &mut slopes);
             let guesses = self.guesses.borrow();
             for &i in &plan.fluid {
-                fluid[i] = self.fluid_state(i, t, y, &signals, &volumes, guesses[i])?;
+                fluid[i] = self.fluid_state(i, y, &signals, &slopes, &volumes, guesses[i])?;
             }
         }
         for &j in &plan.thermal {
@@ -2102,6 +2125,7 @@ impl System {
             cs.base_fluid.clone_from(&sc.fluid);
             cs.base_thermal.clone_from(&sc.thermal);
             cs.base_signals.clone_from(&sc.signals);
+            cs.slopes.clone_from(&sc.slopes);
             cs.volumes.clone_from(&sc.volumes);
             cs.mass.clone_from(&sc.acc.mass);
             cs.energy.clone_from(&sc.acc.energy);
@@ -2315,7 +2339,7 @@ impl System {
         match plan.owner[j] {
             Owner::Fluid(i) => {
                 let b = cs.base_fluid[i];
-                cs.fluid[i] = self.fluid_state(i, cs.t, &cs.y, &cs.signals, &cs.volumes, (b.p, b.t))?;
+                cs.fluid[i] = self.fluid_state(i, &cs.y, &cs.signals, &cs.slopes, &cs.volumes, (b.p, b.t))?;
                 cs.touched_fluid.push(i);
             }
             Owner::Thermal(n) => {
@@ -2509,14 +2533,15 @@ impl System {
         rows
     }
 
-    /// The state of fluid node `i` at `(t, y)` from its unknowns (EOS inversion from `guess`,
-    /// the last p, T), the signals it reads and the volumes components drive.
+    /// The state of fluid node `i` at `y` from its unknowns (EOS inversion from `guess`, the
+    /// last p, T), the signals it reads (an imposed pressure's dp/dt from `slopes`, see
+    /// [`System::pressure_slopes`]) and the volumes components drive.
     fn fluid_state(
         &self,
         i: usize,
-        t: f64,
         y: &[f64],
         signals: &[f64],
+        slopes: &[f64],
         volumes: &[(usize, f64, f64)],
         guess: (f64, f64),
     ) -> Result<FluidState, EvalError> {
@@ -2601,7 +2626,7 @@ impl System {
             }
             FluidKind::Imposed { pressure, volume, .. } => {
                 let p = signals[*pressure];
-                let dpdt = self.signals[*pressure].slope(t, &self.signals);
+                let dpdt = slopes[*pressure];
                 let (vol, dvdt) = match volume {
                     VolumeLaw::Fixed(v) => (*v, 0.0),
                     _ => match volumes.iter().find(|x| x.0 == i) {
@@ -2616,7 +2641,7 @@ impl System {
                         }
                     },
                 };
-                let tt = imposed_temperature(props, p, vol, y[s], guess.1).ok_or_else(|| EvalError {
+                let tt = props.temperature_from_volumetric_energy(p, y[s] / vol, guess.1).ok_or_else(|| EvalError {
                     message: format!(
                         "fluid lump '{}': no temperature for internal energy {} J at the imposed {p} Pa, {vol} m3",
                         node.name, y[s]
@@ -2763,27 +2788,6 @@ pub fn imposed_rates(
 /// T of an imposed lump from its internal energy U at the imposed p and volume V:
 /// `U(T) = (V/v(p, T)) u(p, T)`, Newton from `guess` (U rises with T by about m c_v per K, so
 /// a few iterations reach round-off).
-fn imposed_temperature(props: &dyn Fluid, p: f64, vol: f64, u_total: f64, guess: f64) -> Option<f64> {
-    let mut t = if guess > 0.0 { guess } else { 300.0 };
-    for _ in 0..40 {
-        let v = props.specific_volume(p, t);
-        let u = props.internal_energy(p, t);
-        let vt = props.volume_temperature_derivative(p, t);
-        let ut = props.specific_heat(p, t) - p * vt;
-        let f = vol * u / v - u_total;
-        let df = vol * (ut * v - u * vt) / (v * v);
-        if !(df > 0.0) || !f.is_finite() {
-            return None;
-        }
-        let dt = (f / df).clamp(-50.0, 50.0);
-        t -= dt;
-        if dt.abs() < 1e-12 * t.abs() {
-            return (t > 0.0).then_some(t);
-        }
-    }
-    None
-}
-
 impl System {
     /// Mass (kg) of fluid node i at its last evaluated state; before any evaluation, ρ V at
     /// (p, T) for a fixed volume and 1e-3 m³ of oil otherwise.
