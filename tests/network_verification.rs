@@ -649,6 +649,10 @@ fn bad_circuits_name_the_file_and_field() {
         (good.replace("diameter_m = 0.008", "diameter_m = \"8 kg\""), "diameter_m: '8 kg'"),
         (good.replace("length_m = 2.0", "length_m = 2.0\nlenght_m = 3.0"), "lenght_m: unknown field"),
         (
+            good.replace("[simulation]\n", "[simulation]\nnewton_tolerance = 1.5\n"),
+            "newton_tolerance: must be in (0, 1), got 1.5",
+        ),
+        (
             good.clone() + "\n[[lump]]\nname = \"spare\"\ntype = \"tank\"\nvolume_m3 = 1e-3\npressure_pa = 1e5\ntemperature_k = 300.0\n",
             "lump 'spare': dangling",
         ),
@@ -1068,4 +1072,42 @@ fn the_linearised_ledger_closes_to_round_off_without_broyden() {
     assert!(r.error.is_none(), "{:?}", r.error);
     let res = r.ledger.energy_residual_relative.abs();
     assert!(res < 1e-12, "energy residual {res:e}");
+}
+
+#[test]
+fn a_looser_newton_tolerance_saves_iterations_not_accuracy() {
+    // `newton_tolerance` (the [simulation] setting, a share of the local error that fails a
+    // step) reaches the integrator: on examples/network/closed_loop.toml at rtol = 1e-6 the
+    // default is 1e-3; at 1e-2 the run takes fewer evaluations (measured 429 against 512) and
+    // every final temperature stays within 1e-4 K of the default run's (measured 2.2e-5 K),
+    // below the local tolerance's atol + rtol T = 3e-4 K (residual measured 1.5e-9)
+    let text = std::fs::read_to_string("examples/network/closed_loop.toml").unwrap();
+    let parse = |t: &str| {
+        circuit::parse(t, Path::new("closed_loop.toml"), &BTreeMap::new()).unwrap_or_else(|e| panic!("{e}"))
+    };
+    let mut a = parse(&text);
+    let mut b = parse(&text.replace("[simulation]\n", "[simulation]\nnewton_tolerance = 1e-2\n"));
+    assert_eq!(b.run.bdf.newton_tol, Some(1e-2));
+    let ra = run(&mut a.system, &a.run, |_| {});
+    let rb = run(&mut b.system, &b.run, |_| {});
+    assert!(ra.error.is_none() && rb.error.is_none());
+    assert!(
+        rb.stats.rhs_evaluations < ra.stats.rhs_evaluations,
+        "{} against {}",
+        rb.stats.rhs_evaluations,
+        ra.stats.rhs_evaluations
+    );
+    let mut worst = 0.0f64;
+    for (k, name) in ra
+        .columns
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| n.ends_with("temperature_k"))
+    {
+        let kb = rb.columns.iter().position(|n| n == name).unwrap();
+        let (ta, tb) = (ra.rows.last().unwrap()[k], rb.rows.last().unwrap()[kb]);
+        worst = worst.max((ta - tb).abs());
+    }
+    assert!(worst < 1e-4, "largest final temperature change {worst:e} K");
+    assert!(rb.ledger.energy_residual_relative.abs() < 1e-6);
 }

@@ -242,6 +242,10 @@ pub struct BdfSettings {
     /// Broyden's secant update of the Newton iteration matrix within a Newton attempt
     /// (default: on, unless `LUMPKIT_BROYDEN=0`).
     pub broyden: bool,
+    /// Newton's convergence tolerance: the estimated remaining error of the iteration
+    /// (`r/(1 − r) |δ|` at contraction rate r) in the weighted norm of the error test, where a
+    /// local error of 1 fails a step. `None`: [`default_newton_tol`] (1e-3 at rtol = 1e-6).
+    pub newton_tol: Option<f64>,
 }
 
 impl Default for BdfSettings {
@@ -252,6 +256,7 @@ impl Default for BdfSettings {
             first_step_s: None,
             max_order: MAX_ORDER,
             broyden: broyden_on(),
+            newton_tol: None,
         }
     }
 }
@@ -1493,7 +1498,10 @@ impl Bdf {
         let mut mass = std::mem::take(&mut self.mass);
         mass.clear();
         mass.extend_from_slice(system.mass());
-        let newton_tol = (10.0 * f64::EPSILON / rtol).max(rtol.sqrt().min(0.03));
+        let newton_tol = self
+            .settings
+            .newton_tol
+            .unwrap_or_else(|| default_newton_tol(rtol));
         let min_step = 10.0 * f64::EPSILON * self.t.abs().max(1e-300);
         if self.h_abs > max_step {
             let f = max_step / self.h_abs;
@@ -1931,6 +1939,12 @@ fn quad_mode() -> QuadMode {
             }
         }
     })
+}
+
+/// Newton's convergence tolerance where the settings give none: RADAU5's and scipy's
+/// `max(10 ε/rtol, min(√rtol, 0.03))`, in the weighted norm of the error test.
+pub fn default_newton_tol(rtol: f64) -> f64 {
+    (10.0 * f64::EPSILON / rtol).max(rtol.sqrt().min(0.03))
 }
 
 fn debug_steps() -> bool {

@@ -10,6 +10,9 @@
 //! until_s = 100.0
 //! output_interval_s = 1.0
 //! rtol = 1e-6                     # numerical settings have defaults
+//! # atol_temperature_k = 1e-5, atol_pressure_pa = 1.0, max_step_s, max_order = 5,
+//! # newton_tolerance = max(10 eps/rtol, min(sqrt(rtol), 0.03)): the remaining Newton error
+//! #   accepted, as a share of the local error that fails a step
 //! initial = "given"               # or "steady"
 //!
 //! [[signal]]                      # inputs and controls (signal.rs)
@@ -1067,6 +1070,12 @@ pub fn parse_table(root: toml::Table, path: &Path) -> Result<Circuit, CircuitErr
     }
     let max_step_s = sf.opt("max_step_s", Dimension::TIME)?.unwrap_or(f64::INFINITY);
     let max_order = sf.opt("max_order", Dimension::NONE)?.unwrap_or(5.0) as usize;
+    let newton_tol = sf.opt("newton_tolerance", Dimension::NONE)?;
+    if let Some(n) = newton_tol {
+        if !(n > 0.0 && n < 1.0) {
+            return Err(sf.err("newton_tolerance", format!("must be in (0, 1), got {n}")));
+        }
+    }
     let mut settings = NetworkSettings {
         rtol,
         ..NetworkSettings::default()
@@ -1092,6 +1101,7 @@ pub fn parse_table(root: toml::Table, path: &Path) -> Result<Circuit, CircuitErr
             max_step_s,
             first_step_s: None,
             max_order: max_order.clamp(1, 5),
+            newton_tol,
             ..BdfSettings::default()
         },
         initial,

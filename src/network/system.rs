@@ -2785,9 +2785,6 @@ pub fn imposed_rates(
     }
 }
 
-/// T of an imposed lump from its internal energy U at the imposed p and volume V:
-/// `U(T) = (V/v(p, T)) u(p, T)`, Newton from `guess` (U rises with T by about m c_v per K, so
-/// a few iterations reach round-off).
 impl System {
     /// Mass (kg) of fluid node i at its last evaluated state; before any evaluation, ρ V at
     /// (p, T) for a fixed volume and 1e-3 m³ of oil otherwise.
