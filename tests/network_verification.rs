@@ -650,7 +650,11 @@ fn bad_circuits_name_the_file_and_field() {
         (good.replace("length_m = 2.0", "length_m = 2.0\nlenght_m = 3.0"), "lenght_m: unknown field"),
         (
             good.replace("[simulation]\n", "[simulation]\nnewton_tolerance = 1.5\n"),
-            "newton_tolerance: must be in (0, 1), got 1.5",
+            "newton_tolerance: must be in [10 eps/rtol, 1) = [2.2e-9, 1), got 1.5",
+        ),
+        (
+            good.replace("[simulation]\n", "[simulation]\nnewton_tolerance = 1e-12\n"),
+            "newton_tolerance: must be in [10 eps/rtol, 1) = [2.2e-9, 1), got 0.000000000001",
         ),
         (
             good.clone() + "\n[[lump]]\nname = \"spare\"\ntype = \"tank\"\nvolume_m3 = 1e-3\npressure_pa = 1e5\ntemperature_k = 300.0\n",

@@ -12,7 +12,8 @@
 //! rtol = 1e-6                     # numerical settings have defaults
 //! # atol_temperature_k = 1e-5, atol_pressure_pa = 1.0, max_step_s, max_order = 5,
 //! # newton_tolerance = max(10 eps/rtol, min(sqrt(rtol), 0.03)): the remaining Newton error
-//! #   accepted, as a share of the local error that fails a step
+//! #   accepted, as a share of the local error that fails a step (at least 10 eps/rtol; the
+//! #   steady start's Newton takes it too)
 //! initial = "given"               # or "steady"
 //!
 //! [[signal]]                      # inputs and controls (signal.rs)
@@ -1072,8 +1073,13 @@ pub fn parse_table(root: toml::Table, path: &Path) -> Result<Circuit, CircuitErr
     let max_order = sf.opt("max_order", Dimension::NONE)?.unwrap_or(5.0) as usize;
     let newton_tol = sf.opt("newton_tolerance", Dimension::NONE)?;
     if let Some(n) = newton_tol {
-        if !(n > 0.0 && n < 1.0) {
-            return Err(sf.err("newton_tolerance", format!("must be in (0, 1), got {n}")));
+        // below 10 ε/rtol (the default's floor) the round-off of the corrections cannot meet it
+        let floor = 10.0 * f64::EPSILON / rtol;
+        if !(n >= floor && n < 1.0) {
+            return Err(sf.err(
+                "newton_tolerance",
+                format!("must be in [10 eps/rtol, 1) = [{floor:.1e}, 1), got {n}"),
+            ));
         }
     }
     let mut settings = NetworkSettings {

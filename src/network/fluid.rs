@@ -340,7 +340,7 @@ impl LinearLiquid {
 }
 
 /// [`Fluid::temperature_from_volumetric_energy`] by Newton from `guess` on any fluid's
-/// property formulas (the trait's default, and the fallback of closed forms).
+/// property formulas (the trait's default).
 fn generic_volumetric_temperature<F: Fluid + ?Sized>(fluid: &F, p: f64, e_v: f64, guess: f64) -> Option<f64> {
     let mut t = if guess > 0.0 { guess } else { 300.0 };
     for _ in 0..40 {
@@ -557,7 +557,7 @@ mod tests {
                     "{name}: {g:?} {p1} {t1}"
                 );
                 // at an imposed pressure, from the energy per unit volume: the closed form
-                // round-trips, and agrees with the trait's Newton iteration (1e-12 relative)
+                // round-trips, and agrees with the trait's Newton iteration (both to 1e-10 K)
                 let e_v = u / v;
                 let t2 = f.temperature_from_volumetric_energy(p, e_v, 300.0).unwrap();
                 assert!((t2 - t).abs() < 1e-10, "{name}: {t2} against {t}");

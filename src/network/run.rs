@@ -923,7 +923,7 @@ pub(crate) fn residual_warning(ledger: &Ledger, limit: f64) -> Option<String> {
         .map(|e| e.name.clone())
         .unwrap_or_else(|| "(no single element)".into());
     Some(format!(
-        "{RESIDUAL_WARNING_START} {:.3e} of the throughput exceeds {limit:.0e}; the element with the largest exchange across the boundary is '{worst}' (every unknown is conservative, so the residual follows Newton's convergence: tighten rtol)",
+        "{RESIDUAL_WARNING_START} {:.3e} of the throughput exceeds {limit:.0e}; the element with the largest exchange across the boundary is '{worst}' (every unknown is conservative, so the residual follows Newton's convergence: tighten rtol or newton_tolerance)",
         ledger.energy_residual_relative
     ))
 }

@@ -869,6 +869,8 @@ pub struct System {
     time_only_signal: Vec<bool>,
     /// What the state-event functions read (see [`System::event_functions`]).
     event_plan: EventPlan,
+    /// The pressure signals of the imposed-pressure lumps, each once ([`Scratch::slopes`]).
+    pressure_signals: Vec<usize>,
     phase_order: Vec<usize>,
     /// The components evaluated as [`HeatExchange`]s, ahead of the others.
     exchanges: Vec<ExchangeEntry>,
@@ -895,8 +897,8 @@ struct Scratch {
     /// interpolation is a good part of an evaluation (the excavator reads 27 columns).
     time_signals_at: Option<f64>,
     /// dp/dt of the imposed-pressure signals at `time_signals_at` (a cubic CSV input's slope
-    /// is a table search and a Hermite derivative; the excavator's 60 imposed lumps read 9
-    /// signals), indexed by signal; the other entries are never read.
+    /// is a table search and a Hermite derivative, and the excavator's imposed lumps share the
+    /// pumps' port pressures), indexed by signal; the other entries are never read.
     slopes: Vec<f64>,
     /// Per component, its outputs at a recorded evaluation.
     outputs_by: Vec<Vec<f64>>,
@@ -1184,6 +1186,7 @@ impl System {
             quad_map: Vec::new(),
             quad_keep: Vec::new(),
             event_plan: EventPlan::default(),
+            pressure_signals: Vec::new(),
             quad_slot: Vec::new(),
             quad_scratch: Vec::new(),
             n_signal_states: Vec::new(),
@@ -1204,7 +1207,7 @@ impl System {
     }
 
     /// A signal's definition changed (a breakpoint, an initialisation): forget the time-only
-    /// values kept for the current time.
+    /// values and the imposed pressures' slopes kept for the current time.
     pub fn signals_changed(&mut self) {
         self.scratch.get_mut().time_signals_at = None;
     }
@@ -1220,6 +1223,11 @@ impl System {
             .map(|s| s.measured_ports().is_empty() && !s.depends_on_measure(&self.signals))
             .collect();
         self.event_plan = self.event_plan();
+        let mut pressure_signals: Vec<usize> =
+            self.imposed_pressure_signals(0..self.fluid_nodes.len()).collect();
+        pressure_signals.sort_unstable();
+        pressure_signals.dedup();
+        self.pressure_signals = pressure_signals;
         let nc = self.components.len();
         let mut map = Vec::new();
         for (k, c) in self.components.iter().enumerate() {
@@ -1715,7 +1723,7 @@ impl System {
             }
         }
         if !cached {
-            self.pressure_slopes(t, 0..nf, slopes);
+            self.pressure_slopes(t, self.pressure_signals.iter().copied(), slopes);
         }
         *time_signals_at = Some(t);
         // 2. driven volumes
@@ -1756,13 +1764,24 @@ impl System {
         Ok(())
     }
 
-    /// dp/dt at `t` of the pressure signals of the imposed-pressure lumps among `nodes`, into
-    /// `slopes` (indexed by signal, as long as the signals).
-    fn pressure_slopes(&self, t: f64, nodes: impl IntoIterator<Item = usize>, slopes: &mut [f64]) {
-        for i in nodes {
-            if let FluidKind::Imposed { pressure, .. } = self.fluid_nodes[i].kind {
-                slopes[pressure] = self.signals[pressure].slope(t, &self.signals);
-            }
+    /// The pressure signals of the imposed-pressure lumps among `nodes` (repeated where lumps
+    /// share one).
+    fn imposed_pressure_signals<'a, I>(&'a self, nodes: I) -> impl Iterator<Item = usize> + 'a
+    where
+        I: IntoIterator<Item = usize>,
+        I::IntoIter: 'a,
+    {
+        nodes.into_iter().filter_map(|i| match self.fluid_nodes[i].kind {
+            FluidKind::Imposed { pressure, .. } => Some(pressure),
+            _ => None,
+        })
+    }
+
+    /// dp/dt at `t` of the signals `pressures` into `slopes` (indexed by signal, as long as
+    /// the signals).
+    fn pressure_slopes(&self, t: f64, pressures: impl IntoIterator<Item = usize>, slopes: &mut [f64]) {
+        for k in pressures {
+            slopes[k] = self.signals[k].slope(t, &self.signals);
         }
     }
 
@@ -1861,7 +1880,11 @@ impl System {
                 self.components[k].drive_volumes(t, &signals, &self.signals, &mut volumes);
             }
             let mut slopes = vec![0.0; self.signals.len()];
-            self.pressure_slopes(t, plan.fluid.iter().copied(), &mut slopes);
+            self.pressure_slopes(
+                t,
+                self.imposed_pressure_signals(plan.fluid.iter().copied()),
+                &mut slopes,
+            );
             let guesses = self.guesses.borrow();
             for &i in &plan.fluid {
                 fluid[i] = self.fluid_state(i, y, &signals, &slopes, &volumes, guesses[i])?;
@@ -2641,6 +2664,11 @@ impl System {
                         }
                     },
                 };
+                if !(vol > 0.0) {
+                    return Err(EvalError {
+                        message: format!("fluid lump '{}': volume {vol} m3 is not positive", node.name),
+                    });
+                }
                 let tt = props.temperature_from_volumetric_energy(p, y[s] / vol, guess.1).ok_or_else(|| EvalError {
                     message: format!(
                         "fluid lump '{}': no temperature for internal energy {} J at the imposed {p} Pa, {vol} m3",
