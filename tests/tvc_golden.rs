@@ -54,6 +54,21 @@ fn the_tvc_golden_run_reproduces_its_recorded_values() {
     let misses = common::golden_misses(&r, GOLDEN, 0.05, 1e4);
     assert!(misses.is_empty(), "{}", misses.join("\n"));
     let col = |name: &str| r.column(name).unwrap_or_else(|| panic!("no column {name}"));
+    // the throughput, ∫ Σ (|Q| + |P|) dt, never decreases: it is the residual's denominator.
+    // Until stop 27 the linearised quadratures (bdf.rs, `linear`) corrected it over the last
+    // Newton correction too, whose quasi-steady tube flows the convergence test does not
+    // control: on this run it fell at 43 of 101 output rows and ended at 1.10e7 J against the
+    // 9.10e6 J it now ends at (on the whole mission 5.87670e7 J, and 5.87672e7 J with
+    // `LUMPKIT_QUADRATURE=solution`, the quadratures from an evaluation at the solution)
+    let thr = col("ledger.throughput_j");
+    for w in r.rows.windows(2) {
+        assert!(
+            w[1][thr] >= w[0][thr],
+            "throughput falls from {} to {} J",
+            w[0][thr],
+            w[1][thr]
+        );
+    }
     // The two power circuits are identical and see the same cone, purge and TPA: they agree to
     // round-off until the first circulation pump runs. Pump 2 (circuit b) lags pump 1 by 180 s,
     // so from then on they differ, and must (the lag is real).

@@ -204,6 +204,14 @@ pub trait OdeSystem {
     fn column_quadrature(&self) -> Option<&[(usize, f64)]> {
         None
     }
+    /// Quadratures that `linear` leaves at the last Newton iterate, without the first-order
+    /// correction over the last correction (default: none). For sums of magnitudes (a
+    /// ledger's throughput): they need no closure, and their columns do not cancel between
+    /// the ends of an internal flow, so they multiply the corrections of unknowns outside the
+    /// convergence test (a quasi-steady tube's flow) into large errors.
+    fn uncorrected_quadratures(&self) -> Vec<usize> {
+        Vec::new()
+    }
     /// `g(t, y)`.
     fn quadrature(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> Result<(), EvalError>;
     /// `f` and `g` at once (default: [`OdeSystem::rhs`] then [`OdeSystem::quadrature`]).
@@ -580,6 +588,8 @@ pub struct Bdf {
     jg_ptr: Vec<usize>,
     jg: Vec<(usize, f64)>,
     jg_valid: bool,
+    /// Per quadrature, whether `linear` corrects it ([`OdeSystem::uncorrected_quadratures`]).
+    jg_keep: Vec<bool>,
     scale: Vec<f64>,
     norm_scratch: Vec<f64>,
     dz_scratch: Vec<f64>,
@@ -787,6 +797,15 @@ impl Bdf {
             jg_ptr: Vec::new(),
             jg: Vec::new(),
             jg_valid: false,
+            jg_keep: {
+                let mut keep = vec![true; nq];
+                for s in system.uncorrected_quadratures() {
+                    if let Some(k) = keep.get_mut(s) {
+                        *k = false;
+                    }
+                }
+                keep
+            },
             scale: vec![0.0; n],
             norm_scratch: Vec::with_capacity(n),
             dz_scratch: Vec::with_capacity(n),
@@ -1102,7 +1121,11 @@ impl Bdf {
             let dz = self.jac.perturbation(j, y, steps, &mut delta);
             system.column_difference(&delta, &mut df)?;
             match system.column_quadrature() {
-                Some(dq) => self.jg.extend(dq.iter().map(|&(s, d)| (s, d / dz))),
+                Some(dq) => {
+                    let keep = &self.jg_keep;
+                    self.jg
+                        .extend(dq.iter().filter(|&&(s, _)| keep[s]).map(|&(s, d)| (s, d / dz)))
+                }
                 None => complete = false,
             }
             self.jg_ptr.push(self.jg.len());

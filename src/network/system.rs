@@ -3091,6 +3091,14 @@ impl OdeSystem for System {
     ) -> Result<(), EvalError> {
         System::column_difference(self, delta, df)
     }
+    fn uncorrected_quadratures(&self) -> Vec<usize> {
+        // the throughput, Σ (|Q| + |P|): every element's own slot and the category total
+        let nm = self.quad_map.len();
+        (0..nm)
+            .filter(|&s| self.quad_map[s].1 == account::THROUGHPUT)
+            .chain([nm + account::THROUGHPUT])
+            .collect()
+    }
     fn column_quadrature(&self) -> Option<&[(usize, f64)]> {
         self.columns.usable.then_some(self.column_scratch.dq.as_slice())
     }
