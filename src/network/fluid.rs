@@ -409,22 +409,16 @@ impl Fluid for LinearLiquid {
     }
 
     fn temperature_from_volumetric_energy(&self, p: f64, e_v: f64, _guess: f64) -> Option<f64> {
-        // at fixed p, v = A + B T is linear and h = H + c0 T + α (T − T_c)²/2 quadratic in T,
-        // so the residual r(T) = u − e_v v = h − (p + e_v) v is a quadratic q T² + l T + c:
-        // its root in closed form (the stable one of the pair), as in
-        // `state_from_volume_energy`. r' = l + 2 q T = c_p − (p + e_v) v_T is v d(u/v)/dT,
-        // positive at a liquid state. It replaced the trait's Newton iteration here (1.6
-        // passes of five property formulas per lump and evaluation).
-        let dp = p - self.p0;
-        let b = self.v0 * self.beta0;
-        let a = self.v0 * (1.0 - self.beta0 * self.t0 - dp / self.k0);
+        // at fixed p, v = v(p, 0) + v_T T is linear and h = h(p, 0) + c_p(p, 0) T + α T²/2
+        // quadratic in T (c_p linear in T), so the residual r(T) = u − e_v v = h − (p + e_v) v
+        // is a quadratic q T² + l T + c: its root in closed form (the stable one of the pair),
+        // as in `state_from_volume_energy`. r' = l + 2 q T = c_p − (p + e_v) v_T is
+        // v d(u/v)/dT, positive at a liquid state. It replaced the trait's Newton iteration
+        // here (1.6 passes of five property formulas per lump and evaluation).
         let w = p + e_v;
-        // h = h_p + cp_integral(T), cp_integral(T) = c0 T + α (T − T_c)²/2 − cp_integral(T0)
-        let h_p = self.h0 + self.v0 * ((1.0 - self.beta0 * self.t0) * dp - dp * dp / (2.0 * self.k0))
-            - (self.c0 * self.t0 + 0.5 * self.alpha * (self.t0 - self.t_c).powi(2));
         let q = 0.5 * self.alpha;
-        let l = self.c0 - self.alpha * self.t_c - w * b;
-        let c = h_p + 0.5 * self.alpha * self.t_c * self.t_c - w * a;
+        let l = self.specific_heat(p, 0.0) - w * self.volume_temperature_derivative(p, 0.0);
+        let c = self.enthalpy(p, 0.0) - w * self.specific_volume(p, 0.0);
         let disc = l * l - 4.0 * q * c;
         if !(disc >= 0.0) {
             return None;

@@ -2587,19 +2587,7 @@ impl System {
                         (p, tt, *v, 0.0)
                     }
                     VolumeLaw::Driven => {
-                        let Some(&(_, v, dv)) = volumes.iter().find(|x| x.0 == i) else {
-                            return Err(EvalError {
-                                message: format!(
-                                    "fluid lump '{}': no component drives its volume",
-                                    node.name
-                                ),
-                            });
-                        };
-                        if !(v > 0.0) {
-                            return Err(EvalError {
-                                message: format!("fluid lump '{}': volume {v} m3 is not positive", node.name),
-                            });
-                        }
+                        let (v, dv) = driven_volume(&node.name, i, volumes)?;
                         let (p, tt) = props
                             .state_from_volume_energy(v / m, u_total / m, guess)
                             .ok_or_else(|| inversion_error(&node.name, m, u_total))?;
@@ -2650,25 +2638,11 @@ impl System {
             FluidKind::Imposed { pressure, volume, .. } => {
                 let p = signals[*pressure];
                 let dpdt = slopes[*pressure];
+                // a fixed volume is checked positive where the circuit is read
                 let (vol, dvdt) = match volume {
                     VolumeLaw::Fixed(v) => (*v, 0.0),
-                    _ => match volumes.iter().find(|x| x.0 == i) {
-                        Some(&(_, v, dv)) => (v, dv),
-                        None => {
-                            return Err(EvalError {
-                                message: format!(
-                                    "fluid lump '{}': no component drives its volume",
-                                    node.name
-                                ),
-                            })
-                        }
-                    },
+                    _ => driven_volume(&node.name, i, volumes)?,
                 };
-                if !(vol > 0.0) {
-                    return Err(EvalError {
-                        message: format!("fluid lump '{}': volume {vol} m3 is not positive", node.name),
-                    });
-                }
                 let tt = props.temperature_from_volumetric_energy(p, y[s] / vol, guess.1).ok_or_else(|| EvalError {
                     message: format!(
                         "fluid lump '{}': no temperature for internal energy {} J at the imposed {p} Pa, {vol} m3",
@@ -2830,6 +2804,22 @@ impl System {
         };
         self.props.density(p, t) * v
     }
+}
+
+/// The volume (m³) and its rate (m³/s) that a component drives for fluid node `i`, named
+/// `name` in the errors: none driven, or not positive.
+fn driven_volume(name: &str, i: usize, volumes: &[(usize, f64, f64)]) -> Result<(f64, f64), EvalError> {
+    let Some(&(_, v, dv)) = volumes.iter().find(|x| x.0 == i) else {
+        return Err(EvalError {
+            message: format!("fluid lump '{name}': no component drives its volume"),
+        });
+    };
+    if !(v > 0.0) {
+        return Err(EvalError {
+            message: format!("fluid lump '{name}': volume {v} m3 is not positive"),
+        });
+    }
+    Ok((v, dv))
 }
 
 fn inversion_error(name: &str, m: f64, e: f64) -> EvalError {
